@@ -1,0 +1,41 @@
+# railmpc: `make demo` runs the main job, `make test` the whole suite. Both set up .venv first.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# Every process we start keeps DDS discovery on this machine, in a domain of its own (DESIGN.md §3).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 77
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
+export PYTHONDONTWRITEBYTECODE := 1
+
+DURATION ?= 60
+SEED ?= 1
+CONTROLLERS ?= passive,skyhook
+
+.PHONY: setup test lint demo bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.lock railmpc_core/pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --config-settings editable_mode=compat -e railmpc_core
+	touch $(STAMP)
+
+test: setup
+	$(BIN)/python -m pytest -q tests
+
+lint: setup
+	$(BIN)/ruff check .
+	$(BIN)/mypy railmpc_core/railmpc_core
+
+demo: setup
+	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)
+
+bench: setup
+	$(BIN)/python bench/bench_simulate.py
+
+clean:
+	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log

@@ -1,0 +1,95 @@
+"""What every `railmpc` subcommand shares: vehicle/controller options, output, and errors.
+
+Every subcommand prints a human table by default and one JSON object on stdout with --json.
+A usage or configuration error is one line on stderr naming the bad value and its source; exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any, NoReturn
+
+from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
+from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
+from railmpc_core.errors import ConfigError
+from railmpc_core.params import VehicleParams, load_params
+
+USAGE_ERROR = 2
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse with usage errors as one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(USAGE_ERROR)
+
+
+def finite_float(text: str) -> float:
+    """argparse type: a finite float."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"'{text}' is not finite")
+    return value
+
+
+def add_vehicle_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", metavar="FILE", help="vehicle parameter YAML (default: the shipped set)")
+    parser.add_argument("--speed", type=finite_float, metavar="V", help="vehicle speed in m/s (default: from params)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def add_controller_options(parser: argparse.ArgumentParser, default: str | None = "passive") -> None:
+    parser.add_argument(
+        "--controller", choices=CONTROLLER_NAMES, default=default, help="controller (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--skyhook-gain",
+        type=finite_float,
+        default=DEFAULT_GAIN,
+        metavar="C",
+        help="skyhook damping per end in N s/m (default: %(default)g)",
+    )
+    parser.add_argument(
+        "--skyhook-fc",
+        type=finite_float,
+        default=DEFAULT_CORNER,
+        metavar="F",
+        help="practical skyhook: leaky-integrator corner in Hz; 0 = ideal skyhook from the state "
+        "(default: %(default)g)",
+    )
+
+
+def vehicle_params(args: argparse.Namespace) -> VehicleParams:
+    p = load_params(args.params)
+    return p.with_overrides("--speed", speed=args.speed)
+
+
+def controller_from_args(name: str, args: argparse.Namespace, p: VehicleParams) -> Controller:
+    options = ControllerOptions(skyhook_gain=args.skyhook_gain, skyhook_corner_hz=args.skyhook_fc)
+    return make_controller(name, p, options)
+
+
+def emit(args: argparse.Namespace, data: dict[str, Any], table: str) -> None:
+    """Print `data` as JSON (with --json) or the human `table`."""
+    print(json.dumps(data) if getattr(args, "json", False) else table)
+
+
+def fail(message: str) -> int:
+    sys.stderr.write(f"railmpc: error: {message}\n")
+    return USAGE_ERROR
+
+
+def run_guarded(func: Any, args: argparse.Namespace) -> int:
+    """Run a subcommand; a ConfigError becomes one line on stderr and exit status 2."""
+    try:
+        return int(func(args))
+    except ConfigError as exc:
+        return fail(str(exc))

@@ -1,0 +1,40 @@
+"""`railmpc`: the project's command line.
+
+Built-in subcommands are registered from the modules listed in BUILTIN; other packages (the ROS
+orchestrator, the recorder's analyser and replay) add theirs through the entry-point group
+`railmpc.cli_commands`, each entry point a callable `register(subparsers)` that adds one subparser
+with `func(args) -> int` as its default.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib.metadata import entry_points
+
+from railmpc_core.cli import rms_commands
+from railmpc_core.cli.common import ArgumentParser, run_guarded
+
+BUILTIN = (rms_commands,)
+ENTRY_POINT_GROUP = "railmpc.cli_commands"
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(
+        prog="railmpc",
+        description="Model predictive active suspension control of a railway vehicle (Orukpe et al. 2008).",
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=ArgumentParser)
+    for module in BUILTIN:
+        module.register(subparsers)
+    for entry in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
+        entry.load()(subparsers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run_guarded(args.func, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""`railmpc predict`, `railmpc simulate` and `railmpc demo`: RMS of the ride, analytical and simulated."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+from railmpc_core.cli.common import (
+    add_controller_options,
+    add_vehicle_options,
+    controller_from_args,
+    emit,
+    finite_float,
+    vehicle_params,
+)
+from railmpc_core.errors import ConfigError
+from railmpc_core.predict import predict_rms
+from railmpc_core.report import RmsResult, format_table
+from railmpc_core.simulate import ENGINES, simulate
+from railmpc_core.track import TRACK_KINDS, make_track
+from railmpc_core.vehicle import discrete_model
+
+DEFAULT_SKIP = 5.0  # s of initial transient left out of simulated RMS
+
+
+def predicted(name: str, args: argparse.Namespace) -> RmsResult:
+    p = vehicle_params(args)
+    linear = controller_from_args(name, args, p).linear_form()
+    if linear is None:
+        raise ConfigError(f"--controller {name}: no linear form to analyse")
+    return predict_rms(linear, p)
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr, shown only for runs longer than `min_steps` samples."""
+
+    def __init__(self, label: str, min_steps: int = 5000) -> None:
+        self.label, self.min_steps, self.last = label, min_steps, -1.0
+        self.enabled = True
+
+    def __call__(self, k: int, n: int) -> None:
+        if n < self.min_steps or not self.enabled:
+            return
+        fraction = k / n
+        if fraction - self.last >= 0.02 or k == n:
+            self.last = fraction
+            bar = "#" * int(30 * fraction)
+            sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * fraction:5.1f} %")
+            if k == n:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str, Any]]:
+    p = vehicle_params(args)
+    if not args.duration > 2 * args.skip:
+        raise ConfigError(f"--duration {args.duration:g} s must exceed twice --skip {args.skip:g} s")
+    track = make_track(args.track, p, args.duration, args.seed)
+    controller = controller_from_args(name, args, p)
+    start = time.perf_counter()
+    run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"))
+    elapsed = time.perf_counter() - start
+    info = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description}
+    return run.rms(args.skip), info
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    result = predicted(args.controller, args).to_json()
+    emit(args, result, format_table([(f"{args.controller} (predicted)", result)]))
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    rms, info = simulated(args.controller, args)
+    result = {**rms.to_json(), **info, "duration_s": args.duration, "seed": args.seed, "skip_s": args.skip}
+    table = format_table([(f"{args.controller} (simulated)", result)])
+    emit(args, result, f"{table}\n({info['steps']} steps, {info['engine']} engine, {info['seconds']:.2f} s)")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    rows: list[tuple[str, dict[str, Any]]] = []
+    out: dict[str, Any] = {"runs": []}
+    for name in names:
+        pred = predicted(name, args).to_json()
+        sim, info = simulated(name, args)
+        rows += [(f"{name} predicted", pred), (f"{name} simulated", sim.to_json())]
+        out["runs"].append({"controller": name, "predicted": pred, "simulated": {**sim.to_json(), **info}})
+    header = f"Random track, seed {args.seed}, {args.duration:g} s ({args.skip:g} s skipped); ± = 95 % CI"
+    emit(args, out, f"{header}\n{format_table(rows)}")
+    return 0
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--duration", type=finite_float, default=60.0, metavar="S", help="seconds (default: %(default)g)"
+    )
+    parser.add_argument("--seed", type=int, default=1, metavar="N", help="track random seed (default: %(default)s)")
+    parser.add_argument(
+        "--track",
+        default="random",
+        metavar="KIND",
+        help=f"track: {' | '.join(TRACK_KINDS)} (gradient: 1 %% at 1 s; dip/crest: 20 mm over 20 m at 1 s; "
+        "CSV: rows 'distance_m, vertical_position_m') (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--skip",
+        type=finite_float,
+        default=DEFAULT_SKIP,
+        metavar="S",
+        help="initial transient left out of the RMS, seconds (default: %(default)g)",
+    )
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="auto",
+        help="step: sample by sample as the ROS nodes do; batch: modal, for linear controllers (default: auto)",
+    )
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("predict", help="exact RMS from the discrete Lyapunov equation (random track)")
+    add_controller_options(p)
+    add_vehicle_options(p)
+    p.set_defaults(func=cmd_predict)
+
+    s = subparsers.add_parser("simulate", help="time-domain simulation, RMS with 95 % confidence intervals")
+    add_controller_options(s)
+    add_vehicle_options(s)
+    add_run_options(s)
+    s.set_defaults(func=cmd_simulate)
+
+    d = subparsers.add_parser("demo", help="controllers side by side, predicted and simulated")
+    d.add_argument("--controllers", default="passive,skyhook", help="comma-separated list (default: %(default)s)")
+    add_controller_options(d, default=None)
+    add_vehicle_options(d)
+    add_run_options(d)
+    d.set_defaults(func=cmd_demo)

@@ -1,0 +1,55 @@
+"""Exact RMS of a linear closed loop on the random track: a discrete Lyapunov equation with the delay.
+
+The trailing input is the leading one delayed by N samples, so the closed loop (railmpc_core.closed_loop)
+is augmented with a delay line d[k] = [wl[k-1], ..., wl[k-N]] and driven by the leading input alone,
+white with variance sigma^2 = W/dt (railmpc_core.track)::
+
+    [z; d][k+1] = [[Acl, Bcl_r e_N'], [0, S]] [z; d][k] + [Bcl_l; e_1] wl[k]     (S: shift)
+    P = Aaug P Aaug' + sigma^2 Baug Baug'
+    var(m) = diag(Gm Pzz Gm'),  var(u) = diag(Gu Pzz Gu')
+
+This is the stationary variance of the very samples the simulation reports (y[k] with u[k-1]).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import solve_discrete_lyapunov
+
+from railmpc_core.closed_loop import close_loop
+from railmpc_core.controllers.base import LinearController
+from railmpc_core.errors import ConfigError
+from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS
+from railmpc_core.params import VehicleParams
+from railmpc_core.report import RmsResult
+from railmpc_core.track import white_noise_intensity
+from railmpc_core.vehicle import discrete_model
+
+
+def predict_rms(controller: LinearController, p: VehicleParams) -> RmsResult:
+    """Stationary RMS of the vehicle under `controller` on the random track of `p`."""
+    loop = close_loop(discrete_model(p), controller)
+    if loop.spectral_radius >= 1.0:
+        raise ConfigError(
+            f"controller '{controller.name}': the closed loop is unstable (spectral radius {loop.spectral_radius:.6f})"
+        )
+    nz, n_delay = loop.Acl.shape[0], p.delay_samples
+    variance = white_noise_intensity(p) / p.sample_time
+    if n_delay == 0:
+        a_aug, b_aug = loop.Acl, loop.Bcl @ np.ones(2)
+    else:
+        a_aug = np.zeros((nz + n_delay, nz + n_delay))
+        a_aug[:nz, :nz] = loop.Acl
+        a_aug[:nz, nz + n_delay - 1] = loop.Bcl[:, 1]
+        a_aug[nz + 1 :, nz : nz + n_delay - 1] = np.eye(n_delay - 1)
+        b_aug = np.zeros(nz + n_delay)
+        b_aug[:nz], b_aug[nz] = loop.Bcl[:, 0], 1.0
+    cov = solve_discrete_lyapunov(a_aug, variance * np.outer(b_aug, b_aug))[:nz, :nz]
+    var_m = np.einsum("ij,jk,ik->i", loop.Gm, cov, loop.Gm)
+    var_u = np.einsum("ij,jk,ik->i", loop.Gu, cov, loop.Gu)
+    if not (np.all(np.isfinite(var_m)) and np.all(var_m >= -1e-12 * math.fsum(abs(var_m)))):
+        raise ArithmeticError(f"Lyapunov solution for '{controller.name}' is not a covariance")
+    std_m, std_u = np.sqrt(np.maximum(var_m, 0.0)), np.sqrt(np.maximum(var_u, 0.0))
+    return RmsResult(controller.name, std_m[ACCELERATIONS], std_m[DEFLECTIONS], std_u)

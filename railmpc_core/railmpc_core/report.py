@@ -1,0 +1,98 @@
+"""RMS of a run or of an analytical prediction, in SI, and its report units (%g, mm, kN).
+
+Simulated RMS carry a 95 % confidence interval from batch means: the series after the skipped
+transient is cut into B equal batches, the mean square of each is b_j, MS = mean(b_j) with standard
+error se = std(b_j)/sqrt(B); RMS = sqrt(MS) and its half-width t(0.975, B-1) se / (2 RMS) (delta method).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS
+
+Vector = NDArray[np.float64]
+GRAVITY = 9.81  # m/s^2, the %g convention of the paper (100 sigma / 9.81)
+DEFAULT_BATCHES = 20
+ACC_KEYS = ("centre", "leading", "trailing")  # order of the accelerations in m[k]
+END_KEYS = ("leading", "trailing")
+
+
+@dataclass(frozen=True)
+class RmsResult:
+    """RMS of body accelerations (centre, leading, trailing; m/s^2), deflections and forces (leading,
+    trailing; m, N); `ci95_*` are the 95 % half-widths in the same units, or None for a prediction."""
+
+    controller: str
+    acc: Vector
+    defl: Vector
+    force: Vector
+    ci95_acc: Vector | None = None
+    ci95_defl: Vector | None = None
+    ci95_force: Vector | None = None
+
+    @staticmethod
+    def _layout(acc: Vector, defl: Vector, force: Vector) -> dict[str, dict[str, float]]:
+        return {
+            "acc_pctg": {k: float(100.0 * acc[i] / GRAVITY) for i, k in enumerate(ACC_KEYS)},
+            "defl_mm": {k: float(1e3 * defl[i]) for i, k in enumerate(END_KEYS)},
+            "force_kN": {k: float(1e-3 * force[i]) for i, k in enumerate(END_KEYS)},
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        """{"controller", "acc_pctg": {leading, centre, trailing}, "defl_mm": {...}, "force_kN": {...}}
+        plus "ci95" in the same layout when the result has confidence intervals."""
+        out: dict[str, Any] = {"controller": self.controller, **self._layout(self.acc, self.defl, self.force)}
+        if self.ci95_acc is not None and self.ci95_defl is not None and self.ci95_force is not None:
+            out["ci95"] = self._layout(self.ci95_acc, self.ci95_defl, self.ci95_force)
+        return out
+
+
+def rms_with_ci(series: Vector, batches: int = DEFAULT_BATCHES) -> tuple[Vector, Vector]:
+    """RMS of each column of `series` (n, k) and its 95 % half-width from `batches` batch means."""
+    n = series.shape[0]
+    if n < 2 * batches:
+        raise ValueError(f"{n} samples are too few for {batches} batches")
+    squares = series**2
+    rms = np.sqrt(squares.mean(axis=0))
+    length = n // batches
+    batch_ms = squares[: batches * length].reshape(batches, length, -1).mean(axis=1)
+    se = batch_ms.std(axis=0, ddof=1) / np.sqrt(batches)
+    half = stats.t.ppf(0.975, batches - 1) * se / (2.0 * np.maximum(rms, np.finfo(float).tiny))
+    return rms, half
+
+
+def rms_of_run(controller: str, measurements: Vector, forces: Vector, skip: int = 0) -> RmsResult:
+    """RMS with confidence intervals of a run: m[k] (n, 15) and u[k] (n, 2), skipping `skip` samples."""
+    m, u = measurements[skip:], forces[skip:]
+    acc, ci_acc = rms_with_ci(m[:, ACCELERATIONS])
+    defl, ci_defl = rms_with_ci(m[:, DEFLECTIONS])
+    force, ci_force = rms_with_ci(u)
+    return RmsResult(controller, acc, defl, force, ci_acc, ci_defl, ci_force)
+
+
+def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    """A human table, one row per (label, to_json() dict); 'value ± ci' where a ci95 is present."""
+    columns = [("acc_pctg", k, f"acc {k} %g") for k in ("leading", "centre", "trailing")]
+    columns += [("defl_mm", k, f"defl {k} mm") for k in END_KEYS]
+    columns += [("force_kN", k, f"force {k} kN") for k in END_KEYS]
+    label_width = max([len("run")] + [len(label) for label, _ in rows])
+    cells = []
+    for _, data in rows:
+        row = []
+        for group, key, _ in columns:
+            text = f"{data[group][key]:.3f}"
+            if "ci95" in data:
+                text += f" ±{data['ci95'][group][key]:.3f}"
+            row.append(text)
+        cells.append(row)
+    widths = [max(len(title), *(len(r[i]) for r in cells)) for i, (_, _, title) in enumerate(columns)]
+    lines = ["  ".join(["run".ljust(label_width)] + [t.rjust(w) for (_, _, t), w in zip(columns, widths, strict=True)])]
+    for (label, _), row in zip(rows, cells, strict=True):
+        lines.append("  ".join([label.ljust(label_width)] + [c.rjust(w) for c, w in zip(row, widths, strict=True)]))
+    return "\n".join(lines)

@@ -1,0 +1,107 @@
+"""Time-domain simulation of the vehicle with a controller on a track.
+
+Two engines give the same samples m[k], u[k] (railmpc_core.measurement):
+- "step": sample by sample through `Plant` and `controller.step` -- exactly the arithmetic of the ROS
+  sim and controller nodes, so a lock-step ROS run equals it to the bit; works for every controller.
+- "batch": for linear controllers, the closed loop (railmpc_core.closed_loop) in modal coordinates,
+  z = V q with Acl = V diag(lambda) V^-1 and q_j[k+1] = lambda_j q_j[k] + (V^-1 Bcl w[k])_j run by
+  scipy.signal.lfilter; equal to "step" to rounding (~1e-12 relative), much faster.
+"auto" picks "batch" when the controller is linear and its modal basis well conditioned, else "step".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.signal import lfilter
+
+from railmpc_core.closed_loop import close_loop
+from railmpc_core.controllers.base import Controller
+from railmpc_core.errors import ConfigError
+from railmpc_core.measurement import N_MEASUREMENTS
+from railmpc_core.plant import Plant
+from railmpc_core.report import RmsResult, rms_of_run
+from railmpc_core.track import Track
+from railmpc_core.vehicle import N_INPUTS, DiscreteModel
+
+Matrix = NDArray[np.float64]
+ENGINES = ("auto", "step", "batch")
+MAX_MODAL_CONDITION = 1e8
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class Run:
+    """A simulated run: m[k] (n, 15), u[k] (n, 2), w[k] (n, 2), at sample time dt; `engine` used."""
+
+    controller: str
+    measurements: Matrix
+    forces: Matrix
+    inputs: Matrix
+    dt: float
+    engine: str
+
+    def rms(self, skip_seconds: float = 0.0) -> RmsResult:
+        """RMS with 95 % confidence intervals, skipping the first `skip_seconds` s of transient."""
+        return rms_of_run(self.controller, self.measurements, self.forces, int(round(skip_seconds / self.dt)))
+
+
+def simulate_steps(controller: Controller, model: DiscreteModel, track: Track, progress: Progress | None = None) -> Run:
+    """The "step" engine: m = plant.measure(); u = controller.step(m); plant.advance(u, w[k])."""
+    w = track.inputs()
+    n = len(w)
+    plant = Plant(model)
+    controller.reset()
+    ms, us = np.empty((n, N_MEASUREMENTS)), np.empty((n, N_INPUTS))
+    for k in range(n):
+        m = plant.measure()
+        u = controller.step(m)
+        ms[k], us[k] = m, u
+        plant.advance(u, w[k])
+        if progress is not None and k % 1000 == 0:
+            progress(k, n)
+    if progress is not None:
+        progress(n, n)
+    return Run(controller.name, ms, us, w, model.dt, "step")
+
+
+def simulate_batch(controller: Controller, model: DiscreteModel, track: Track) -> Run | None:
+    """The "batch" engine, or None when the controller is not linear or its modes are ill conditioned."""
+    linear = controller.linear_form()
+    if linear is None:
+        return None
+    loop = close_loop(model, linear)
+    lam, v = np.linalg.eig(loop.Acl)
+    if np.linalg.cond(v) > MAX_MODAL_CONDITION:
+        return None
+    w = track.inputs()
+    drive = np.linalg.solve(v, loop.Bcl) @ w.T  # (nz, n): modal inputs
+    q = np.empty_like(drive)
+    for j, lam_j in enumerate(lam):
+        q[j] = lfilter([0.0, 1.0], [1.0, -lam_j], drive[j])
+    z = (v @ q).real
+    return Run(controller.name, (loop.Gm @ z).T, (loop.Gu @ z).T, w, model.dt, "batch")
+
+
+def simulate(
+    controller: Controller,
+    model: DiscreteModel,
+    track: Track,
+    engine: str = "auto",
+    progress: Progress | None = None,
+) -> Run:
+    """Simulate from rest (x[0] = 0) over the whole track with the chosen engine (see module docstring)."""
+    if engine not in ENGINES:
+        raise ConfigError(f"--engine: unknown engine '{engine}' (expected one of: {', '.join(ENGINES)})")
+    if abs(track.dt - model.dt) > 1e-12 * model.dt:
+        raise ConfigError(f"track sample time {track.dt!r} s differs from the model's {model.dt!r} s")
+    if engine in ("auto", "batch"):
+        run = simulate_batch(controller, model, track)
+        if run is not None:
+            return run
+        if engine == "batch":
+            raise ConfigError(f"--engine batch: controller '{controller.name}' is not linear time-invariant")
+    return simulate_steps(controller, model, track, progress)
