@@ -127,7 +127,7 @@ def register(subparsers: Any) -> None:
     add_vehicle_options(p)
     p.set_defaults(func=cmd_predict)
 
-    s = subparsers.add_parser("simulate", help="time-domain simulation, RMS with 95 % confidence intervals")
+    s = subparsers.add_parser("simulate", help="time-domain simulation, RMS with 95 %% confidence intervals")
     add_controller_options(s)
     add_vehicle_options(s)
     add_run_options(s)
