@@ -24,12 +24,12 @@ $(STAMP): requirements.lock railmpc_core/pyproject.toml
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --config-settings editable_mode=compat -e railmpc_core
 	touch $(STAMP)
 
-test: setup
+test: setup lint
 	$(BIN)/python -m pytest -q tests
 
 lint: setup
-	$(BIN)/ruff check .
-	$(BIN)/mypy railmpc_core/railmpc_core
+	$(BIN)/ruff check --output-format concise railmpc_core tests bench
+	cd railmpc_core && ../$(BIN)/mypy railmpc_core
 
 demo: setup
 	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)
