@@ -1,0 +1,311 @@
+"""The recorder node (executable `record`): every railmpc topic, raw CDR, into one rosbag2-compatible MCAP file.
+
+    record --output runs/ [--topic /name:pkg/msg/Type[:best_effort]] ... [--run-config cfg.json] [--meta k=v]
+
+Subscriptions are raw (`raw=True`): the CDR bytes go to the file with no Python decode. Log time is the
+DDS receive time, publish time the publisher's source timestamp, sequence the publication sequence number.
+A topic's channel (with the publishers' offered QoS and type hash, as rosbag2 records them) is written
+when its first message arrives; topics that never publish get a channel at the end.
+
+Durability: chunks are closed every `--max-chunk-age` s (and at `--chunk-size` bytes) and handed to the
+OS at once, so a SIGKILL loses at most that much; SIGINT and SIGTERM finish the file (summary, footer).
+A file that cannot be created is a clear error at start (exit 2); a write that fails later (disk full)
+stops the recording with the error, keeping every complete chunk readable (exit 1).
+
+Standard output carries one JSON object per line for the process that started us (see `control`):
+{"event": "ready", "path": ...}, {"event": "matched", "topic": ..., "publishers": n} and at the end
+{"event": "finished", "path": ..., "messages": n, "counts": {topic: n}, "error": null | "..."}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+from recorder.mcap_writer import (
+    DEFAULT_CHUNK_SIZE,
+    DEFAULT_MAX_CHUNK_AGE,
+    McapWriter,
+    OfferedQos,
+    RecordingError,
+)
+from recorder.msg_definitions import split_type_name
+from recorder.run_config import collect_run_config
+from recorder.topics import DIAGNOSTICS, TopicSpec, contract_roles, contract_topics
+
+USAGE_ERROR = 2
+WRITE_ERROR = 1
+DEFAULT_DEPTH = 1000  # subscription history: a slow moment in the recorder must not drop 1 kHz messages
+POLL_PERIOD = 0.1  # s: chunk age check and publisher matching
+DRAIN_QUIET = 0.2  # s without messages that ends the drain after a stop request
+DRAIN_MAX = 2.0  # s: longest drain
+
+
+def emit_event(event: str, **data: Any) -> None:
+    sys.stdout.write(json.dumps({"event": event, **data}) + "\n")
+    sys.stdout.flush()
+
+
+def default_file_name(now: float | None = None) -> str:
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(now))
+    return f"run_{stamp}.mcap"
+
+
+def resolve_output(output: str) -> Path:
+    """`output` is a `.mcap` file path (must not exist) or a directory (created; file named by the time)."""
+    path = Path(output)
+    if path.suffix == ".mcap":
+        directory = path.parent
+    else:
+        directory, path = path, path / default_file_name()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RecordingError(
+            f"--output {output!r}: cannot create directory {str(directory)!r}: {exc.strerror}"
+        ) from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise RecordingError(f"--output {output!r}: directory {str(directory)!r} is not writable")
+    return path
+
+
+def _qos_from_endpoint(profile: Any) -> OfferedQos:
+    return OfferedQos(
+        history=profile.history.short_key,
+        depth=int(profile.depth),
+        reliability=profile.reliability.short_key,
+        durability=profile.durability.short_key,
+        deadline_ns=int(profile.deadline.nanoseconds),
+        lifespan_ns=int(profile.lifespan.nanoseconds),
+        liveliness=profile.liveliness.short_key,
+        liveliness_lease_duration_ns=int(profile.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def message_class(type_name: str) -> Any:
+    """The generated Python class of 'pkg/msg/Type' (ImportError/AttributeError naming it if absent)."""
+    import importlib
+
+    package, namespace, name = split_type_name(type_name)
+    try:
+        return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"message type {type_name!r} is not installed for Python: {exc}") from None
+
+
+def type_hash_from_share(type_name: str, writer: McapWriter) -> str:
+    """RIHS01 hash of a type from its installed `<Type>.json` (next to the `.msg`), or '' if absent."""
+    try:
+        json_file = writer.definitions.msg_file(type_name).with_suffix(".json")
+        data = json.loads(json_file.read_text())
+        for entry in data.get("type_hashes", []):
+            if entry.get("type_name") == type_name:
+                return str(entry.get("hash_string", ""))
+    except (OSError, ValueError, LookupError):
+        pass
+    return ""
+
+
+class Recorder:
+    """Raw subscriptions on `topics` feeding `writer`; the ROS side of the recorder."""
+
+    def __init__(self, node: Any, writer: McapWriter, topics: Sequence[TopicSpec], depth: int = DEFAULT_DEPTH) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        self.node = node
+        self.writer = writer
+        self.topics = list(topics)
+        self.error: str | None = None
+        self.last_message = time.monotonic()
+        self._channels: dict[str, int] = {}
+        self._matched: dict[str, int] = {}
+        self._subscriptions = []
+        for spec in self.topics:
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=depth,
+                reliability=ReliabilityPolicy.RELIABLE
+                if spec.reliability == "reliable"
+                else ReliabilityPolicy.BEST_EFFORT,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL
+                if spec.durability == "transient_local"
+                else DurabilityPolicy.VOLATILE,
+            )
+            msg_type = message_class(spec.type_name)
+            self._subscriptions.append(
+                node.create_subscription(msg_type, spec.name, self._callback_for(spec), qos, raw=True)
+            )
+        self.timer = node.create_timer(POLL_PERIOD, self.poll)
+
+    def _channel(self, spec: TopicSpec) -> int:
+        channel = self._channels.get(spec.name)
+        if channel is None:
+            infos = self.node.get_publishers_info_by_topic(spec.name)
+            offered = [_qos_from_endpoint(i.qos_profile) for i in infos]
+            hashes = [str(i.topic_type_hash) for i in infos if str(i.topic_type_hash) != "INVALID"]
+            type_hash = hashes[0] if hashes else type_hash_from_share(spec.type_name, self.writer)
+            channel = self.writer.add_topic(spec.name, spec.type_name, offered, type_hash)
+            self._channels[spec.name] = channel
+        return channel
+
+    def _callback_for(self, spec: TopicSpec) -> Any:
+        writer = self.writer
+
+        def callback(data: bytes, info: dict[str, Any]) -> None:
+            if self.error is not None:
+                return
+            try:
+                channel = self._channels.get(spec.name) or self._channel(spec)
+                log_time = info.get("received_timestamp") or time.time_ns()
+                writer.write(
+                    channel,
+                    data,
+                    log_time,
+                    info.get("source_timestamp") or log_time,
+                    info.get("publication_sequence_number") or 0,
+                )
+            except RecordingError as exc:
+                self.error = str(exc)
+            self.last_message = time.monotonic()
+
+        return callback
+
+    def poll(self) -> None:
+        if self.error is not None:
+            return
+        try:
+            self.writer.poll()
+        except RecordingError as exc:
+            self.error = str(exc)
+            return
+        for spec, sub in zip(self.topics, self._subscriptions, strict=True):
+            count = sub.get_publisher_count()
+            if count != self._matched.get(spec.name, 0):
+                self._matched[spec.name] = count
+                emit_event("matched", topic=spec.name, publishers=count)
+
+    def finish(self) -> None:
+        """Channels for topics that never published, then the file's end (summary, footer)."""
+        if self.error is None:
+            try:
+                for spec in self.topics:
+                    self._channel(spec)
+                self.writer.close()
+            except RecordingError as exc:
+                self.error = str(exc)
+        if self.error is not None:
+            self.writer.abort()
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="record", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--output", "-o", default="runs", help="a .mcap file (must not exist) or a directory")
+    parser.add_argument(
+        "--topic",
+        action="append",
+        default=[],
+        metavar="NAME:pkg/msg/Type[:best_effort]",
+        help="record this topic (repeatable); default: the railmpc topic contract and /diagnostics",
+    )
+    parser.add_argument("--no-diagnostics", action="store_true", help="do not add /diagnostics to the topics")
+    parser.add_argument("--run-config", metavar="FILE", help="JSON object stored in the 'railmpc' metadata record")
+    parser.add_argument("--meta", action="append", default=[], metavar="KEY=VALUE", help="extra run metadata")
+    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE, help="chunk size in bytes")
+    parser.add_argument(
+        "--max-chunk-age", type=float, default=DEFAULT_MAX_CHUNK_AGE, help="close a chunk after this many s"
+    )
+    parser.add_argument("--depth", type=int, default=DEFAULT_DEPTH, help="subscription history depth")
+    return parser.parse_args(argv)
+
+
+def topics_from_args(args: argparse.Namespace) -> list[TopicSpec]:
+    specs = [TopicSpec.parse(t) for t in args.topic]
+    if not specs:
+        contract = contract_topics()
+        if contract is None:
+            raise ValueError("no --topic given and railmpc_msgs_py (the topic contract) is not installed")
+        specs = contract
+    if not args.no_diagnostics and DIAGNOSTICS[0] not in {s.name for s in specs}:
+        specs.append(TopicSpec(*DIAGNOSTICS))
+    names = [s.name for s in specs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"--topic: a topic is given twice in {names}")
+    return specs
+
+
+class StopFlag:
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.signal = signum
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+
+    full_argv = list(sys.argv if argv is None else ["record", *argv])
+    args = parse_args(remove_ros_args(full_argv)[1:])
+    stop = StopFlag()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        topics = topics_from_args(args)
+        run_config = collect_run_config(args.run_config, args.meta, topics)
+        roles = contract_roles()
+        if roles is not None:
+            run_config["contract_topics"] = json.dumps(roles, sort_keys=True)
+        path = resolve_output(args.output)
+        writer = McapWriter(path, run_config=run_config, chunk_size=args.chunk_size, max_chunk_age=args.max_chunk_age)
+    except (ValueError, RecordingError) as exc:
+        sys.stderr.write(f"record: error: {exc}\n")
+        return USAGE_ERROR
+
+    rclpy.init(args=full_argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("railmpc_recorder")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        recorder = Recorder(node, writer, topics, args.depth)
+    except BaseException:
+        writer.abort()
+        raise
+    emit_event("ready", path=str(path), topics=[t.name for t in topics])
+    try:
+        while stop.signal is None and recorder.error is None:
+            executor.spin_once(timeout_sec=POLL_PERIOD)
+        # Drain what is already queued: stop when quiet for DRAIN_QUIET s (or after DRAIN_MAX s).
+        started = time.monotonic()
+        recorder.last_message = started
+        while recorder.error is None and time.monotonic() - recorder.last_message < DRAIN_QUIET:
+            if time.monotonic() - started > DRAIN_MAX:
+                break
+            executor.spin_once(timeout_sec=0.02)
+    finally:
+        recorder.finish()
+        emit_event(
+            "finished", path=str(path), messages=writer.message_count, counts=writer.counts, error=recorder.error
+        )
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    if recorder.error is not None:
+        sys.stderr.write(f"record: error: {recorder.error}\n")
+        return WRITE_ERROR
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
