@@ -39,3 +39,9 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) ros2_ws/build ros2_ws/install ros2_ws/log
+
+# The Docker image's pins: the lock without what ros:jazzy-ros-base brings from apt.
+docker/requirements.txt: requirements.lock
+	{ echo "# Pins for the Docker image: requirements.lock without what ros:jazzy-ros-base brings from apt"; \
+	  echo "# (ROS 2 wheels, colcon, catkin_pkg, empy, lark). Regenerate with: make docker/requirements.txt"; \
+	  grep -vE "^(ros-|colcon-|catkin-pkg|empy|lark-parser|#)" requirements.lock; } > $@
