@@ -1,0 +1,1 @@
+"""Actuator drivers: the interface (`base.ActuatorDriver`), its discovery, and the shipped drivers."""

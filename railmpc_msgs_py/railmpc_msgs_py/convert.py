@@ -1,0 +1,370 @@
+"""Conversions between the contract's messages and typed numpy values, with validation.
+
+Every ``decode_*`` checks the message against the contract (railmpc_msgs_py.contract): the names and
+their order, the length of the field that carries the values, finiteness, and a valid stamp; it
+raises `MessageError` naming the topic, the kind of fault and the offending value. Every ``encode_*``
+checks its input the same way, so a NaN can never be published. Stamp order (monotonic per topic) is
+checked by `StampGuard`; `Rejections` counts rejected messages by kind and logs the first of each kind.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from numpy.typing import NDArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Header
+
+from railmpc_msgs_py.contract import (
+    ACTUATOR_TOPIC,
+    MODES,
+    SAFETY_FRAME,
+    STEP_TOPIC,
+    SUSPENSION_JOINTS,
+    SUSPENSION_TOPIC,
+    TRACK_JOINTS,
+    TRACK_TOPIC,
+    VEHICLE_CHANNELS,
+    VEHICLE_TOPIC,
+)
+
+Vector = NDArray[np.float64]
+NS_PER_S = 1_000_000_000
+
+# The kinds of fault a message can have; diagnostics count rejections under these names.
+KINDS = ("type", "names", "length", "non_finite", "stamp", "out_of_order", "stale")
+
+
+class MessageError(ValueError):
+    """A message (or a value to be published) that breaks the contract.
+
+    `source` is the topic (or node/parameter) it came from, `kind` one of KINDS, and the text names
+    the offending value.
+    """
+
+    def __init__(self, source: str, kind: str, detail: str) -> None:
+        assert kind in KINDS, kind
+        super().__init__(f"{source}: {detail}")
+        self.source = source
+        self.kind = kind
+        self.detail = detail
+
+
+# ---- stamps --------------------------------------------------------------------------------------
+
+
+def time_to_ns(stamp: Time, source: str = "stamp") -> int:
+    """builtin_interfaces/Time to integer nanoseconds (must be >= 0)."""
+    ns = int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+    if stamp.sec < 0 or stamp.nanosec >= NS_PER_S:
+        raise MessageError(source, "stamp", f"stamp {stamp.sec} s + {stamp.nanosec} ns is not a valid time")
+    return ns
+
+
+def ns_to_time(ns: int) -> Time:
+    if ns < 0:
+        raise MessageError("stamp", "stamp", f"stamp {ns} ns is negative")
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+@dataclass(frozen=True)
+class SampleClock:
+    """Sample k <-> stamp t_k = k * dt_ns (integer nanoseconds, exact)."""
+
+    dt_ns: int
+
+    @classmethod
+    def from_seconds(cls, dt: float) -> SampleClock:
+        dt_ns = int(round(dt * NS_PER_S))
+        if dt_ns <= 0 or abs(dt_ns - dt * NS_PER_S) > 1e-6 * dt * NS_PER_S:
+            raise MessageError("sample_time", "stamp", f"sample time {dt!r} s is not a positive whole number of ns")
+        return cls(dt_ns)
+
+    def stamp(self, k: int) -> int:
+        return k * self.dt_ns
+
+    def step(self, stamp_ns: int, source: str) -> int:
+        """The sample index of a stamp; a stamp between samples is a contract error."""
+        k, rest = divmod(stamp_ns, self.dt_ns)
+        if rest:
+            raise MessageError(source, "stamp", f"stamp {stamp_ns} ns is not on the {self.dt_ns} ns sample grid")
+        return k
+
+
+class StampGuard:
+    """Stamps on one topic must not go backwards: equal = a repeat (allowed, reported), older = rejected."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+        self.newest: int | None = None
+
+    def check(self, stamp_ns: int) -> bool:
+        """True when `stamp_ns` repeats the newest stamp, False when it is newer; raises when older."""
+        if self.newest is not None and stamp_ns < self.newest:
+            raise MessageError(
+                self.source, "out_of_order", f"stamp {stamp_ns} ns is older than the newest seen ({self.newest} ns)"
+            )
+        repeat = stamp_ns == self.newest
+        self.newest = stamp_ns
+        return repeat
+
+    def reset(self) -> None:
+        self.newest = None
+
+
+# ---- typed values ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackSample:
+    """Wheel-rail vertical velocities w[k] = [leading, trailing] (m/s) at stamp t_k."""
+
+    stamp_ns: int
+    velocity: Vector
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """m[k] (15 values, railmpc_core.measurement order, SI) at stamp t_k."""
+
+    stamp_ns: int
+    values: Vector
+
+
+@dataclass(frozen=True)
+class ForceCommand:
+    """Actuator force set-points [leading, trailing] (N) answering the measurement stamped `stamp_ns`.
+
+    `safety` marks a zero commanded by the safety layer (watchdog or emergency stop): it answers no
+    measurement (its stamp repeats the last command's) and supersedes whatever the actuator holds.
+    """
+
+    stamp_ns: int
+    forces: Vector
+    safety: bool = False
+
+
+@dataclass(frozen=True)
+class SuspensionState:
+    """Deflections (m), deflection rates (m/s), and the force applied over the previous sample (N)."""
+
+    stamp_ns: int
+    deflection: Vector
+    rate: Vector
+    force: Vector
+
+
+# ---- checks ----------------------------------------------------------------------------------------
+
+
+def _vector(values: Any, n: int, source: str, what: str) -> Vector:
+    try:
+        v = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise MessageError(source, "type", f"{what} = {values!r} is not a vector of numbers") from None
+    if v.shape != (n,):
+        raise MessageError(source, "length", f"{what} has {v.size} value(s) {v.shape}, expected {n}")
+    if not np.isfinite(v).all():
+        bad = [i for i in range(n) if not math.isfinite(v[i])]
+        raise MessageError(source, "non_finite", f"{what}[{bad[0]}] = {v[bad[0]]!r} is not finite")
+    return v
+
+
+def _field(msg: JointState, attr: str, n: int, source: str) -> Vector:
+    raw = getattr(msg, attr)
+    if len(raw) != n:
+        raise MessageError(source, "length", f"JointState.{attr} has {len(raw)} value(s), expected {n}")
+    v = np.frombuffer(raw, dtype=np.float64).copy() if isinstance(raw, array.array) else np.array(raw, dtype=float)
+    if not np.isfinite(v).all():
+        i = int(np.flatnonzero(~np.isfinite(v))[0])
+        raise MessageError(source, "non_finite", f"JointState.{attr}[{i}] ({msg.name[i]}) = {v[i]!r} is not finite")
+    return v
+
+
+def _joint_state(msg: Any, names: Sequence[str], source: str) -> int:
+    if not isinstance(msg, JointState):
+        raise MessageError(source, "type", f"expected sensor_msgs/JointState, got {type(msg).__name__}")
+    if list(msg.name) != list(names):
+        raise MessageError(source, "names", f"JointState.name = {list(msg.name)}, expected {list(names)}")
+    return time_to_ns(msg.header.stamp, source)
+
+
+def _doubles(v: Vector) -> array.array[float]:
+    out = array.array("d")
+    out.frombytes(np.ascontiguousarray(v, dtype=np.float64).tobytes())
+    return out
+
+
+def _encode_joint_state(stamp_ns: int, names: Sequence[str], **fields_: Vector) -> JointState:
+    msg = JointState()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.name = list(names)
+    for attr, values in fields_.items():
+        setattr(msg, attr, _doubles(values))
+    return msg
+
+
+# ---- per topic ---------------------------------------------------------------------------------------
+
+
+def encode_track(stamp_ns: int, velocity: Any) -> JointState:
+    v = _vector(velocity, 2, f"encode {TRACK_TOPIC}", "track velocity")
+    return _encode_joint_state(stamp_ns, TRACK_JOINTS, velocity=v)
+
+
+def decode_track(msg: Any, source: str = TRACK_TOPIC) -> TrackSample:
+    stamp = _joint_state(msg, TRACK_JOINTS, source)
+    return TrackSample(stamp, _field(msg, "velocity", 2, source))
+
+
+def encode_vehicle(stamp_ns: int, m: Any) -> JointState:
+    v = _vector(m, len(VEHICLE_CHANNELS), f"encode {VEHICLE_TOPIC}", "measurement")
+    return _encode_joint_state(stamp_ns, VEHICLE_CHANNELS, position=v)
+
+
+def decode_vehicle(msg: Any, source: str = VEHICLE_TOPIC) -> Measurement:
+    stamp = _joint_state(msg, VEHICLE_CHANNELS, source)
+    return Measurement(stamp, _field(msg, "position", len(VEHICLE_CHANNELS), source))
+
+
+def encode_suspension(stamp_ns: int, deflection: Any, rate: Any, force: Any) -> JointState:
+    src = f"encode {SUSPENSION_TOPIC}"
+    return _encode_joint_state(
+        stamp_ns,
+        SUSPENSION_JOINTS,
+        position=_vector(deflection, 2, src, "deflection"),
+        velocity=_vector(rate, 2, src, "deflection rate"),
+        effort=_vector(force, 2, src, "applied force"),
+    )
+
+
+def decode_suspension(msg: Any, source: str = SUSPENSION_TOPIC) -> SuspensionState:
+    stamp = _joint_state(msg, SUSPENSION_JOINTS, source)
+    return SuspensionState(
+        stamp, _field(msg, "position", 2, source), _field(msg, "velocity", 2, source), _field(msg, "effort", 2, source)
+    )
+
+
+def encode_actuator(stamp_ns: int, forces: Any, safety: bool = False) -> JointState:
+    """A command; ``header.frame_id`` is "" for a controller command, SAFETY_FRAME for a safety zero."""
+    v = _vector(forces, 2, f"encode {ACTUATOR_TOPIC}", "actuator forces")
+    if safety and v.any():
+        raise MessageError(f"encode {ACTUATOR_TOPIC}", "type", f"a safety command must be zero, got {v.tolist()}")
+    msg = _encode_joint_state(stamp_ns, SUSPENSION_JOINTS, effort=v)
+    msg.header.frame_id = SAFETY_FRAME if safety else ""
+    return msg
+
+
+def decode_actuator(msg: Any, source: str = ACTUATOR_TOPIC) -> ForceCommand:
+    stamp = _joint_state(msg, SUSPENSION_JOINTS, source)
+    forces = _field(msg, "effort", 2, source)
+    frame = msg.header.frame_id
+    if frame not in ("", SAFETY_FRAME):
+        raise MessageError(source, "names", f"header.frame_id = '{frame}', expected '' or '{SAFETY_FRAME}'")
+    if frame == SAFETY_FRAME and forces.any():
+        raise MessageError(source, "type", f"a '{SAFETY_FRAME}' command must be zero, got {forces.tolist()}")
+    return ForceCommand(stamp, forces, frame == SAFETY_FRAME)
+
+
+def encode_step(stamp_ns: int, mode: str) -> Header:
+    if mode not in MODES:
+        raise MessageError(f"encode {STEP_TOPIC}", "type", f"mode '{mode}' is not one of {MODES}")
+    return Header(stamp=ns_to_time(stamp_ns), frame_id=mode)
+
+
+def decode_step(msg: Any, source: str = STEP_TOPIC) -> tuple[int, str]:
+    """(stamp t_k in ns, mode)."""
+    if not isinstance(msg, Header):
+        raise MessageError(source, "type", f"expected std_msgs/Header, got {type(msg).__name__}")
+    if msg.frame_id not in MODES:
+        raise MessageError(source, "names", f"Header.frame_id = '{msg.frame_id}', expected one of {MODES}")
+    return time_to_ns(msg.stamp, source), msg.frame_id
+
+
+def encode_clock(stamp_ns: int) -> Clock:
+    return Clock(clock=ns_to_time(stamp_ns))
+
+
+def encode_estop(engaged: bool) -> Bool:
+    return Bool(data=bool(engaged))
+
+
+def decode_estop(msg: Any, source: str = "/railmpc/estop") -> bool:
+    if not isinstance(msg, Bool):
+        raise MessageError(source, "type", f"expected std_msgs/Bool, got {type(msg).__name__}")
+    return bool(msg.data)
+
+
+# ---- diagnostics -------------------------------------------------------------------------------------
+
+LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
+
+
+def diagnostic_name(node: str) -> str:
+    return f"railmpc/{node}"
+
+
+def encode_diagnostics(
+    stamp_ns: int, node: str, level: str, message: str, values: Mapping[str, object], hardware_id: str = ""
+) -> DiagnosticArray:
+    """One DiagnosticStatus named ``railmpc/<node>``; values become key/value strings (floats with repr)."""
+    status = DiagnosticStatus(level=LEVELS[level], name=diagnostic_name(node), message=message, hardware_id=hardware_id)
+    status.values = [KeyValue(key=str(k), value=repr(v) if isinstance(v, float) else str(v)) for k, v in values.items()]
+    out = DiagnosticArray()
+    out.header.stamp = ns_to_time(stamp_ns)
+    out.status = [status]
+    return out
+
+
+def decode_diagnostics(msg: DiagnosticArray) -> dict[str, dict[str, str]]:
+    """{status name: {key: value}} for every status in the array (plus "level" and "message")."""
+    out: dict[str, dict[str, str]] = {}
+    for s in msg.status:
+        level = s.level[0] if isinstance(s.level, bytes) else int(s.level)
+        entry = {"level": str(level), "message": s.message}
+        entry.update({kv.key: kv.value for kv in s.values})
+        out[s.name] = entry
+    return out
+
+
+# ---- counting rejections ---------------------------------------------------------------------------
+
+
+class Logger(Protocol):
+    def warning(self, message: str) -> Any: ...
+
+
+@dataclass
+class Rejections:
+    """Rejected messages counted by kind (and by topic); the first of each (topic, kind) is logged."""
+
+    logger: Logger | None = None
+    by_kind: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
+    by_topic: dict[str, int] = field(default_factory=dict)
+
+    def note(self, error: MessageError) -> None:
+        key = f"{error.source}:{error.kind}"
+        first = key not in self.by_topic
+        self.by_kind[error.kind] = self.by_kind.get(error.kind, 0) + 1
+        self.by_topic[key] = self.by_topic.get(key, 0) + 1
+        if first and self.logger is not None:
+            self.logger.warning(f"rejected: {error} (further '{error.kind}' faults on {error.source} are only counted)")
+
+    @property
+    def total(self) -> int:
+        return sum(self.by_kind.values())
+
+    def as_values(self) -> dict[str, int]:
+        """Diagnostics key/values: rejected_total, rejected_<kind>, rejected[<topic>:<kind>]."""
+        out = {"rejected_total": self.total}
+        out.update({f"rejected_{k}": n for k, n in self.by_kind.items()})
+        out.update({f"rejected[{k}]": n for k, n in sorted(self.by_topic.items())})
+        return out

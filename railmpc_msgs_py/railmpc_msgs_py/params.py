@@ -1,0 +1,99 @@
+"""Node parameters as data: each node lists `ParamSpec`s; `declare` turns them into ROS parameters.
+
+Every parameter gets a ParameterDescriptor with its description (unit included), its range
+(FloatingPointRange / IntegerRange) and read_only where changing it at run time is unsafe (the model,
+the controller, the track, the mode). A run-time change is refused, with a reason naming the value,
+when it is read-only, out of range, not finite, or not one of the allowed choices; the node then keeps
+its old value (rclpy applies nothing from a refused set). The shipped YAML (ros2_ws/params/railmpc.yaml)
+carries the same defaults; a test checks that it matches the specs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+Value = bool | int | float | str
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter: name, default (its type is the parameter's type), description with unit."""
+
+    name: str
+    default: Value
+    description: str
+    read_only: bool = False
+    low: float | int | None = None
+    high: float | int | None = None
+    choices: Sequence[str] | None = None
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(name=self.name, description=self.description, read_only=self.read_only)
+        if self.choices:
+            d.additional_constraints = f"one of: {', '.join(self.choices)}"
+        if self.low is not None and self.high is not None:
+            if isinstance(self.default, float):
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.low), to_value=float(self.high))]
+            elif isinstance(self.default, int) and not isinstance(self.default, bool):
+                d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=1)]
+        return d
+
+    def check(self, value: Any, source: str) -> str | None:
+        """The reason `value` is refused, or None when it is acceptable."""
+        if isinstance(value, float) and not math.isfinite(value):
+            return f"{source}: parameter '{self.name}' = {value!r} is not finite"
+        if self.low is not None and self.high is not None and isinstance(value, int | float):
+            if not (self.low <= value <= self.high):
+                return f"{source}: parameter '{self.name}' = {value!r} is outside [{self.low}, {self.high}]"
+        if self.choices is not None and value not in self.choices:
+            return f"{source}: parameter '{self.name}' = {value!r} is not one of: {', '.join(self.choices)}"
+        return None
+
+
+def declare(
+    node: Node, specs: Sequence[ParamSpec], on_change: Callable[[str, Any], None] | None = None
+) -> dict[str, Any]:
+    """Declare `specs` on `node`; return their (validated) start values.
+
+    Values from the parameter file or command line are checked like run-time changes; a bad start value
+    raises ValueError (the node refuses to start). `on_change(name, value)` runs after an accepted change.
+    """
+    by_name = {s.name: s for s in specs}
+    values: dict[str, Any] = {}
+    for s in specs:
+        p = node.declare_parameter(s.name, s.default, s.descriptor())
+        reason = s.check(p.value, f"node '{node.get_name()}'")
+        if reason is not None:
+            raise ValueError(reason)
+        values[s.name] = p.value
+
+    def callback(params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is None:
+                continue
+            reason = spec.check(p.value, f"node '{node.get_name()}' run-time change")
+            if reason is not None:
+                node.get_logger().warning(f"refused: {reason}; keeping {node.get_parameter(p.name).value!r}")
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def post(params: list[Parameter]) -> None:
+        for p in params:
+            if p.name in by_name and on_change is not None:
+                on_change(p.name, p.value)
+
+    node.add_on_set_parameters_callback(callback)
+    node.add_post_set_parameters_callback(post)
+    return values
+
+
+def defaults(specs: Sequence[ParamSpec]) -> dict[str, Value]:
+    return {s.name: s.default for s in specs}

@@ -1,0 +1,56 @@
+"""What every railmpc node process shares: start-up, a clean stop on SIGINT/SIGTERM, exit status.
+
+`run_node(factory)` initialises rclpy with the process arguments (so ``--ros-args --params-file ...``
+works as with ``ros2 run``), builds the node, spins it on a persistent executor, and turns a
+configuration error at start into one log line and exit status 2. A node that finishes its job by
+itself (the sim at the end of a run) calls `request_stop()`.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from railmpc_msgs_py.convert import MessageError
+
+CONFIG_EXIT = 2
+_stop = threading.Event()
+
+
+def request_stop() -> None:
+    """Ask `run_node` to return (from any thread)."""
+    _stop.set()
+
+
+def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM or `request_stop()`; 0 on a clean stop, 2 on a config error."""
+    from railmpc_core.errors import ConfigError
+
+    rclpy.init(args=sys.argv if argv is None else argv)
+    node: Node | None = None
+    try:
+        try:
+            node = factory()
+        except (ConfigError, MessageError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            return CONFIG_EXIT
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not _stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        close = getattr(node, "close", None)
+        if callable(close):
+            close()
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()

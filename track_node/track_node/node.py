@@ -1,0 +1,93 @@
+"""track node: the core's track generator (railmpc_core.track.make_track) on /railmpc/track.
+
+The whole track w[0..n-1] is generated at start from (track, duration, seed, vehicle_params), exactly as
+`railmpc simulate` generates it. The node is paced by the sim: on every /railmpc/step stamped t_k it
+publishes the samples up to k + lookahead it has not sent yet; a repeated step stamp (the sim is
+waiting, a sample may have been lost) re-sends w[k..]. So the sim always holds w[k] when it needs it,
+in lock-step and in real time, and the reliable track stream is never more than `lookahead` ahead.
+"""
+
+from __future__ import annotations
+
+import time
+
+from railmpc_core.params import load_params
+from railmpc_core.track import TRACK_KINDS, make_track
+from railmpc_msgs_py.convert import (
+    MessageError,
+    Rejections,
+    SampleClock,
+    StampGuard,
+    decode_step,
+    encode_diagnostics,
+    encode_track,
+)
+from railmpc_msgs_py.params import ParamSpec, declare
+from railmpc_msgs_py.runtime import run_node
+from rclpy.node import Node
+
+from railmpc_msgs_py import contract as c
+
+NODE_NAME = "track"
+PARAMS = (
+    ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
+    ParamSpec("track", "random", f"track spec: {' | '.join(TRACK_KINDS)}", read_only=True),
+    ParamSpec("duration", 2.0, "run length, s", read_only=True, low=0.001, high=1e5),
+    ParamSpec("seed", 1, "random track seed (numpy PCG64)", read_only=True, low=0, high=2**31 - 1),
+    ParamSpec(
+        "lookahead", c.LOOKAHEAD, "samples published ahead of the sim's step", read_only=True, low=1, high=c.LOOKAHEAD
+    ),
+    ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
+)
+
+
+class TrackNode(Node):
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        p = declare(self, PARAMS)
+        source = f"node '{NODE_NAME}' parameter"
+        vehicle = load_params(p["vehicle_params"] or None)
+        self.track = make_track(p["track"], vehicle, p["duration"], p["seed"], source=f"{source} 'track'")
+        self.w = self.track.inputs()
+        self.clock = SampleClock.from_seconds(vehicle.sample_time)
+        self.lookahead = int(p["lookahead"])
+        self.sent = -1  # highest sample index published
+        self.resent = 0
+        self.rejections = Rejections(self.get_logger())
+        self.guard = StampGuard(c.STEP_TOPIC)
+        self.pub = self.create_publisher(c.JointState, c.TRACK_TOPIC, c.TRACK_QOS)
+        self.create_subscription(c.Header, c.STEP_TOPIC, self.on_step, c.STEP_QOS)
+        self.diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
+        self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        self.get_logger().info(f"{self.track.description}: {len(self.w)} samples at {vehicle.sample_time:g} s")
+
+    def on_step(self, msg: c.Header) -> None:
+        try:
+            stamp, _mode = decode_step(msg)
+            k = self.clock.step(stamp, c.STEP_TOPIC)
+            repeat = self.guard.check(stamp)
+        except MessageError as err:
+            self.rejections.note(err)
+            return
+        n = len(self.w)
+        if repeat:  # the sim is still waiting: re-send what it may have lost
+            for j in range(k, min(self.sent, n - 1) + 1):
+                self.pub.publish(encode_track(self.clock.stamp(j), self.w[j]))
+                self.resent += 1
+        for j in range(max(self.sent + 1, k), min(k + self.lookahead, n - 1) + 1):
+            self.pub.publish(encode_track(self.clock.stamp(j), self.w[j]))
+            self.sent = j
+
+    def publish_diagnostics(self) -> None:
+        values = {"samples": len(self.w), "published": self.sent + 1, "resent": self.resent}
+        values.update(self.rejections.as_values())
+        level = "warn" if self.rejections.total else "ok"
+        self.diag.publish(encode_diagnostics(time.time_ns(), NODE_NAME, level, self.track.description, values))
+
+
+def main() -> int:
+    return run_node(TrackNode)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
