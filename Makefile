@@ -16,13 +16,33 @@ CONTROLLERS ?= passive,skyhook
 
 .PHONY: setup test lint demo bench clean
 
-setup: $(STAMP)
+# The ROS 2 packages: installed into the venv (compat editable: the code runs from the source tree) when
+# their metadata changes, and built with colcon into ros2_ws/install (the layout `ros2 run` resolves)
+# when any of their files changes. Both are skipped when nothing changed.
+ROS_PKGS := railmpc_msgs_py track_node sim_node controller_node railmpc_bringup
+ROS_META := $(foreach p,$(ROS_PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+ROS_FILES := $(shell find $(ROS_PKGS) recorder -type f \( -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' \) \
+	-not -path '*egg-info*' 2>/dev/null) $(wildcard ros2_ws/src/*)
+ROS_PIP := $(VENV)/.ros-installed
+ROS_STAMP := ros2_ws/install/.railmpc-built
+
+setup: $(STAMP) $(ROS_STAMP)
 
 $(STAMP): requirements.lock railmpc_core/pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps --config-settings editable_mode=compat -e railmpc_core
 	touch $(STAMP)
+
+$(ROS_PIP): $(STAMP) $(ROS_META)
+	for p in $(ROS_PKGS); do $(BIN)/python -m pip install --quiet --disable-pip-version-check --no-deps \
+	  --config-settings editable_mode=compat -e $$p || exit 1; done
+	touch $(ROS_PIP)
+
+$(ROS_STAMP): $(ROS_PIP) $(ROS_FILES)
+	cd ros2_ws && env -u AMENT_PREFIX_PATH ../$(BIN)/colcon --log-base log build --base-paths src --build-base build --install-base install \
+	  --event-handlers console_stderr- console_start_end-
+	touch $(ROS_STAMP)
 
 test: setup lint
 	$(BIN)/python -m pytest -q tests
