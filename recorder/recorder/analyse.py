@@ -113,8 +113,8 @@ def read_log(path: str | Path, topics: Sequence[str] | None = None, head_only: b
         if not contents.channels and not contents.messages:
             raise LogError(f"{path}: not a readable MCAP file ({kind}: {exc or 'no records'})") from None
         contents.truncated = (
-            f"{path}: the file ends inside a record ({size} bytes, {kind}); the recording was not finished "
-            f"(recorder killed or disk full); the {len(contents.messages)} messages before that are analysed"
+            f"{path}: the recording was not finished (the file stops after {size} bytes without its summary, "
+            f"{kind}: recorder killed or disk full); the {len(contents.messages)} messages before that are used"
         )
     finally:
         stream.close()

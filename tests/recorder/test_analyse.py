@@ -131,7 +131,7 @@ def test_truncated_file_is_analysed_up_to_its_last_chunk(tmp_path: Path, capsys:
     assert "warning" in err and "cut.mcap" in err and "not finished" in err
     (run,) = result["runs"]
     assert 0.4 * m.shape[0] < run["samples"] < 0.62 * m.shape[0]
-    assert "ends inside a record" in run["truncated"]
+    assert "not finished" in run["truncated"] and "cut.mcap" in run["truncated"]
     # The readable part is exactly what the complete file holds for those samples.
     whole = load_run(full)
     part = load_run(cut)
