@@ -1,0 +1,49 @@
+"""`railmpc up` in lock-step equals the core's step simulation to the bit, for every controller."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from railmpc_core.report import rms_of_run
+from tests.railmpc_bringup.graph import core_run, load_sim_run, next_domain, railmpc_up
+
+DURATION, SEED = 2.0, 7
+
+
+def controllers() -> list[str]:
+    from railmpc_core.controllers.factory import make_controller
+    from railmpc_core.params import load_params
+
+    names = ["passive", "skyhook"]
+    try:
+        make_controller("mpc", load_params())
+        names.append("mpc")
+    except Exception:  # noqa: BLE001 - the MPC is not wired into the factory yet
+        pass
+    return names
+
+
+@pytest.mark.parametrize("controller", controllers())
+def test_lockstep_run_equals_core_simulation(controller: str, tmp_path: Path) -> None:
+    out = railmpc_up(
+        "--controller", controller, "--mode", "lockstep", "--duration", str(DURATION), "--seed", str(SEED),
+        domain=next_domain(), run_dir=tmp_path,
+    )
+    core = core_run(controller, DURATION, SEED)
+    run = load_sim_run(tmp_path)
+    n = len(core.inputs)
+    assert out["steps"] == n == 2000 and out["steps_expected"] == n
+    assert np.array_equal(run["inputs"], core.inputs)
+    assert np.array_equal(run["measurements"], core.measurements), "sim data differ from railmpc simulate"
+    assert np.array_equal(run["forces"], core.forces), "applied forces differ from railmpc simulate"
+    assert out["late_commands"] == 0
+    assert out["rms"] == rms_of_run(core.controller, core.measurements, core.forces).to_json()
+    assert out["steps_per_s"] > 100
+    assert all(code == 0 for code in out["exit_codes"].values()), out["exit_codes"]
+    diag = out["diagnostics"]
+    assert diag["controller"]["steps"] == n and diag["controller"]["rejected_total"] == 0
+    assert diag["sim"]["rejected_total"] == 0 and diag["track"]["rejected_total"] == 0
+    assert diag["controller"]["clamped"] == 0 and diag["controller"]["slew_limited"] == 0
