@@ -85,7 +85,7 @@ class Graph:
 
     def stop(self) -> dict[str, int]:
         codes = {}
-        for name, proc in self.procs.items():
+        for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
         for name, proc in self.procs.items():

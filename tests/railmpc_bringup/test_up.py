@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from railmpc_core.report import rms_of_run
+
 from tests.railmpc_bringup.graph import core_run, load_sim_run, next_domain, railmpc_up
 
 DURATION, SEED = 2.0, 7
@@ -29,8 +29,16 @@ def controllers() -> list[str]:
 @pytest.mark.parametrize("controller", controllers())
 def test_lockstep_run_equals_core_simulation(controller: str, tmp_path: Path) -> None:
     out = railmpc_up(
-        "--controller", controller, "--mode", "lockstep", "--duration", str(DURATION), "--seed", str(SEED),
-        domain=next_domain(), run_dir=tmp_path,
+        "--controller",
+        controller,
+        "--mode",
+        "lockstep",
+        "--duration",
+        str(DURATION),
+        "--seed",
+        str(SEED),
+        domain=next_domain(),
+        run_dir=tmp_path,
     )
     core = core_run(controller, DURATION, SEED)
     run = load_sim_run(tmp_path)
