@@ -19,7 +19,7 @@ CONTROLLERS ?= passive,skyhook
 # The ROS 2 packages: installed into the venv (compat editable: the code runs from the source tree) when
 # their metadata changes, and built with colcon into ros2_ws/install (the layout `ros2 run` resolves)
 # when any of their files changes. Both are skipped when nothing changed.
-ROS_PKGS := railmpc_msgs_py track_node sim_node controller_node railmpc_bringup
+ROS_PKGS := railmpc_msgs_py track_node sim_node controller_node railmpc_bringup recorder
 ROS_META := $(foreach p,$(ROS_PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 ROS_FILES := $(shell find $(ROS_PKGS) recorder -type f \( -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg' \) \
 	-not -path '*egg-info*' 2>/dev/null) $(wildcard ros2_ws/src/*)
