@@ -1,0 +1,130 @@
+"""The paper's LMI-MPC as a Controller: at each sample solve Theorem 3.1 at x0 = x[k], apply u[k] = F x[k].
+
+Without constraints the LMI optimum is the central H-infinity gain at every state (railmpc_core.lmi), so
+the controller is then the static state feedback of `linear_form()` and `predict` gives its exact RMS.
+With u_max / defl_max set, states whose certificate fails get a fresh SDP solve; the result of every
+step is kept in `last_result` and the path counts in `path_counts`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from railmpc_core.controllers.base import LinearController, Matrix, Vector
+from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX, LmiConfig, LmiMpcSolver, LmiResult
+from railmpc_core.measurement import N_MEASUREMENTS, STATE
+from railmpc_core.params import VehicleParams
+from railmpc_core.track import white_noise_intensity
+from railmpc_core.vehicle import N_INPUTS, discrete_model
+
+MpcConfig = LmiConfig  # one configuration dataclass for the solver and the controller
+
+
+class MpcController:
+    """LMI-MPC state feedback u[k] = F(x[k]) x[k], F(x0) = Y Q^-1 from Theorem 3.1 at x0."""
+
+    def __init__(self, p: VehicleParams, config: MpcConfig | None = None, source: str = "mpc") -> None:
+        self.config = (config or MpcConfig()).validated(source)
+        model = discrete_model(p)
+        self.solver = LmiMpcSolver(model, self.config, w_variance=white_noise_intensity(p) / p.sample_time,
+                                   source=source)
+        self.name = "mpc"
+        self.last_result: LmiResult | None = None
+        self.path_counts: Counter[str] = Counter()
+        self.status_counts: Counter[str] = Counter()
+
+    @property
+    def oracle_gain(self) -> Matrix:
+        """The central H-infinity gain F_inf (2 x 10): the unconstrained LMI optimum at every state."""
+        return self.solver.oracle.F
+
+    def reset(self) -> None:
+        self.solver.reset()
+        self.last_result = None
+        self.path_counts.clear()
+        self.status_counts.clear()
+
+    def gain(self, x: Vector) -> LmiResult:
+        """Solve the LMI at state x (10,) without applying it."""
+        return self.solver.solve(x)
+
+    def step(self, m: Vector) -> Vector:
+        x = np.asarray(m, dtype=float)[STATE]
+        result = self.solver.solve(x)
+        self.last_result = result
+        self.path_counts[result.path] += 1
+        self.status_counts[result.status] += 1
+        u: Vector = result.F @ x
+        return u
+
+    def linear_form(self) -> LinearController | None:
+        """The unconstrained limit u = F_inf x (exactly this controller when no constraint is set)."""
+        gain = np.zeros((N_INPUTS, N_MEASUREMENTS))
+        gain[:, STATE] = self.oracle_gain
+        return LinearController.static("mpc", gain)
+
+    def stats(self) -> dict[str, Any]:
+        return {"paths": dict(self.path_counts), "statuses": dict(self.status_counts)}
+
+
+def mpc_config_from_args(args: argparse.Namespace, base: MpcConfig | None = None) -> MpcConfig:
+    """MpcConfig from CLI options added by `add_mpc_options` (attributes missing from args keep defaults)."""
+    cfg = base or MpcConfig()
+    values: dict[str, Any] = {}
+    for key in ("gamma2", "q1", "q2", "r1", "wbar", "u_max", "defl_max", "backend"):
+        value = getattr(args, key, None)
+        if value is not None:
+            values[key] = value
+    if getattr(args, "no_certificate", False):
+        values["use_certificate"] = False
+    if getattr(args, "constraints", False):
+        values.setdefault("u_max", getattr(args, "u_max", None) or SUGGESTED_U_MAX)
+        values.setdefault("defl_max", getattr(args, "defl_max", None) or SUGGESTED_DEFL_MAX)
+    return replace(cfg, **values).validated("--mpc options")
+
+
+def add_mpc_options(parser: argparse.ArgumentParser) -> None:
+    """--gamma2 --q1 --q2 --r1 --wbar --u-max --defl-max --constraints --backend --no-certificate."""
+    from railmpc_core.lmi.backends import ALL_BACKENDS
+
+    def num(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+        return value
+
+    g = parser.add_argument_group("LMI-MPC (Theorem 3.1)")
+    g.add_argument("--gamma2", type=num, metavar="G2", help="H-infinity level gamma^2 (default: 1000)")
+    g.add_argument("--q1", type=num, metavar="Q1", help="weight on body accelerations, (m/s^2)^-2 (default: 1/0.15^2)")
+    g.add_argument("--q2", type=num, metavar="Q2", help="weight on secondary deflections, m^-2 (default: 1/0.02^2)")
+    g.add_argument("--r1", type=num, metavar="R1", help="weight on actuator forces, N^-2 (default: 1e-8)")
+    g.add_argument("--wbar", type=num, metavar="W", help="disturbance bound ||w||_2, m/s (default: 0.5)")
+    g.add_argument("--u-max", dest="u_max", type=num, metavar="N", help="force limit per actuator, N (default: off)")
+    g.add_argument("--defl-max", dest="defl_max", type=num, metavar="M",
+                   help="secondary deflection limit, m (default: off)")
+    g.add_argument("--constraints", action="store_true",
+                   help=f"switch both constraints on at the documented values (u_max = {SUGGESTED_U_MAX:g} N, "
+                   f"defl_max = {SUGGESTED_DEFL_MAX:g} m) unless given")
+    g.add_argument("--backend", choices=ALL_BACKENDS,
+                   help="SDP backend (default: ipm; the others are reference solvers, see docs/lmi.md)")
+    g.add_argument("--no-certificate", action="store_true", help="always solve the SDP (no oracle fast path)")
+
+
+def mpc_from_args(p: VehicleParams, args: argparse.Namespace | None = None, config: MpcConfig | None = None,
+                  source: str = "--controller mpc") -> MpcController:
+    """The factory's entry: an MpcController for vehicle p from CLI args (add_mpc_options) and/or a config."""
+    cfg = config or MpcConfig()
+    if args is not None:
+        cfg = mpc_config_from_args(args, cfg)
+    try:
+        return MpcController(p, cfg, source=source)
+    except np.linalg.LinAlgError as exc:
+        raise ConfigError(f"{source}: the LMI-MPC could not be built ({exc})") from exc
+

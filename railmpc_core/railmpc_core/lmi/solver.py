@@ -1,0 +1,295 @@
+"""The LMI-MPC of Theorem 3.1: at each state x0, min alpha^2 s.t. (17)-(20), F = Y Q^-1 -- with its fast paths.
+
+Paths (every LmiResult names the one that produced its F):
+
+- ``certificate``: the H-infinity oracle (P = X, F = F_inf, alpha^2 = x0'Xx0 + gamma^2 wbar^2) is the optimum
+  of (17)-(18) for every x0; if it also satisfies (19)-(20) at this x0 it is the optimum of the whole LMI.
+  With P = X, Q = alpha^2 X^-1 both reduce to a bound on alpha^2 alone (constants computed once)::
+
+      (19)_j  <=>  alpha^2 <= ubar_j^2 / lambda_max(H_j F X^-1 F' H_j')
+      (20)_j  <=>  alpha^2 <= 1 / ((1+wbar^2) lambda_max(S0_j^-1/2 E_j Acl X^-1 Acl' E_j' S0_j^-1/2)),
+                   S0_j = xbar_j^2 I - (1+wbar^2) E_j B1 B1' E_j',  Acl = A + B2 F
+
+  so the check is one quadratic form and a comparison.
+- ``sdp``: the scaled delta-form SDP (railmpc_core.lmi.formulation) on the chosen backend.
+- ``x0-zero``: at x0 = 0 the objective does not determine F ((17) only fixes alpha^2 = gamma^2 wbar^2, any
+  Q, Y feasible in (18)-(20) are optimal). The rest gain is used: the oracle gain if it passes the
+  certificate at alpha^2 = gamma^2 wbar^2, else the SDP gain at x0 = 0 computed once at construction.
+- ``last-gain``: the SDP failed, was infeasible at this state, or ran out of time: the last valid gain is
+  kept and the result's status says why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.backends import ALL_BACKENDS, Backend, BackendResult, make_backend
+from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint, default_scaling
+from railmpc_core.lmi.oracle import HinfSolution, InfeasibleGammaError, hinf_oracle, min_feasible_gamma2
+from railmpc_core.lmi.weights import DEFAULT_GAMMA2, DEFAULT_Q1, DEFAULT_Q2, DEFAULT_R1, Weights, performance_output
+from railmpc_core.vehicle import I_DEFL_L, I_DEFL_R, N_INPUTS, N_STATES, DiscreteModel
+
+Matrix = NDArray[np.float64]
+Vector = NDArray[np.float64]
+
+DEFAULT_WBAR = 0.5  # m/s: ~ one standard deviation of one track-velocity sample, sqrt(2 pi^2 Ar V / dt) = 0.52
+# Documented values that make the constraints bind on part of the random-track states (docs/lmi.md):
+SUGGESTED_U_MAX = 60e3  # N per actuator
+SUGGESTED_DEFL_MAX = 0.06  # m, secondary deflection each end
+DEFAULT_BACKEND = "ipm"
+PATHS = ("certificate", "sdp", "x0-zero", "last-gain")
+
+
+@dataclass(frozen=True)
+class LmiConfig:
+    """Settings of the LMI-MPC. Constraints are off while u_max / defl_max are None.
+
+    gamma2: H-infinity level gamma^2 (-); q1, q2, r1: weights (see lmi.weights); wbar: disturbance energy
+    bound ||w||_2 <= wbar (m/s, per-sample sum); u_max: |U_i| <= u_max per actuator (N), (19) with
+    H_j = e_j'; defl_max: |Z3i - Z1i| <= defl_max at x[k+1] (m), (20) with E_j = e_defl_j'.
+    backend: one of ALL_BACKENDS (only BACKENDS meet the accuracy specification); use_certificate: try the
+    oracle first; time_limit_s: SDP time budget per solve (s, ipm backend).
+    """
+
+    gamma2: float = DEFAULT_GAMMA2
+    q1: float = DEFAULT_Q1
+    q2: float = DEFAULT_Q2
+    r1: float = DEFAULT_R1
+    wbar: float = DEFAULT_WBAR
+    u_max: float | None = None
+    defl_max: float | None = None
+    backend: str = DEFAULT_BACKEND
+    use_certificate: bool = True
+    time_limit_s: float | None = None
+
+    def validated(self, source: str = "mpc") -> LmiConfig:
+        """Self, or ConfigError naming the bad value and its source."""
+        Weights(self.q1, self.q2, self.r1).validated(source)
+        for name in ("gamma2", "wbar"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{source}: {name} = {value!r} must be a positive finite number")
+        for name in ("u_max", "defl_max", "time_limit_s"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{source}: {name} = {value!r} must be a positive finite number or unset")
+        if self.backend not in ALL_BACKENDS:
+            raise ConfigError(f"{source}: backend = {self.backend!r} (expected one of: {', '.join(ALL_BACKENDS)})")
+        return self
+
+    @property
+    def weights(self) -> Weights:
+        return Weights(self.q1, self.q2, self.r1)
+
+    def input_constraints(self) -> list[InputConstraint]:
+        if self.u_max is None:
+            return []
+        return [InputConstraint(np.eye(N_INPUTS)[[j]], float(self.u_max)) for j in range(N_INPUTS)]
+
+    def state_constraints(self) -> list[StateConstraint]:
+        if self.defl_max is None:
+            return []
+        return [StateConstraint(np.eye(N_STATES)[[i]], float(self.defl_max)) for i in (I_DEFL_L, I_DEFL_R)]
+
+
+@dataclass(frozen=True)
+class LmiResult:
+    """Gain u = F x (2 x 10, N per state unit) for one state, and how it was obtained.
+
+    alpha2: the LMI objective at F (None when the gain was kept from an earlier step); status: "optimal" |
+    "inaccurate" (solver stopped just short of its tolerance, solution checked feasible) | "infeasible" |
+    "failed" | "timeout"; solve_ms: wall time of this call; backend: SDP backend (None on the certificate).
+    """
+
+    F: Matrix
+    path: str
+    alpha2: float | None
+    status: str
+    solve_ms: float
+    backend: str | None
+    iterations: int = 0
+    detail: str = ""
+    Q: Matrix | None = field(default=None, repr=False)
+    Y: Matrix | None = field(default=None, repr=False)
+
+    def to_json(self) -> dict[str, object]:
+        return {"F": self.F.tolist(), "path": self.path, "alpha2": self.alpha2, "status": self.status,
+                "solve_ms": self.solve_ms, "backend": self.backend, "iterations": self.iterations,
+                "detail": self.detail}
+
+
+def _certificate_bounds(model: DiscreteModel, oracle: HinfSolution, wbar: float,
+                        inputs: list[InputConstraint], states: list[StateConstraint]) -> float:
+    """Largest alpha^2 at which (P = X, F = F_inf) satisfies every (19)_j and (20)_j (inf if none)."""
+    xinv = np.linalg.inv(oracle.X)
+    bound = math.inf
+    for con in inputs:
+        hf = con.H @ oracle.F
+        lam = float(np.linalg.eigvalsh(hf @ xinv @ hf.T).max())
+        if lam > 0:
+            bound = min(bound, con.ubar**2 / lam)
+    acl = model.A + model.B2 @ oracle.F
+    for scon in states:
+        s0 = scon.xbar**2 * np.eye(scon.E.shape[0]) - (1 + wbar**2) * scon.E @ model.B1 @ model.B1.T @ scon.E.T
+        if np.linalg.eigvalsh(s0).min() <= 0:
+            raise ConfigError(f"state constraint: xbar = {scon.xbar:g} is below the one-step disturbance reach "
+                              f"sqrt((1+wbar^2) |E B1|^2); (20) can never hold")
+        li = np.linalg.inv(np.linalg.cholesky(s0))
+        ea = li @ scon.E @ acl
+        lam = float(np.linalg.eigvalsh(ea @ xinv @ ea.T).max())
+        if lam > 0:
+            bound = min(bound, 1.0 / ((1 + wbar**2) * lam))
+    return bound
+
+
+class LmiMpcSolver:
+    """Solve Theorem 3.1 at a state: `solve(x0) -> LmiResult`. Built once per model and configuration.
+
+    Raises ConfigError if gamma^2 is infeasible (message gives the smallest feasible gamma^2 when
+    `bisect_on_infeasible`), or if the constraints cannot be met even at rest.
+    """
+
+    def __init__(self, model: DiscreteModel, config: LmiConfig | None = None, w_variance: float = 0.27,
+                 bisect_on_infeasible: bool = True, source: str = "mpc") -> None:
+        self.config = cfg = (config or LmiConfig()).validated(source)
+        self.model = model
+        self.perf = performance_output(model, cfg.weights)
+        try:
+            self.oracle = hinf_oracle(model, self.perf, cfg.gamma2)
+        except InfeasibleGammaError as exc:
+            hint = ""
+            if bisect_on_infeasible:
+                try:
+                    g2min = min_feasible_gamma2(model, self.perf)
+                    hint = f"; the smallest feasible gamma2 for these weights is {g2min:.6g}"
+                except InfeasibleGammaError:
+                    hint = "; no feasible gamma2 up to 1e6"
+            raise ConfigError(f"{source}: gamma2 = {cfg.gamma2:g} is infeasible ({exc}){hint}") from exc
+        self.inputs, self.states = cfg.input_constraints(), cfg.state_constraints()
+        self.constrained = bool(self.inputs or self.states)
+        self.g2w2 = cfg.gamma2 * cfg.wbar**2
+        self.alpha2_bound = _certificate_bounds(model, self.oracle, cfg.wbar, self.inputs, self.states)
+        self.scaling = default_scaling(model, self.oracle, cfg.wbar, w_variance)
+        self._x = self.oracle.X
+        self._f = self.oracle.F
+        self._form: LmiFormulation | None = None
+        self._backend: Backend | None = None
+        self.rest_gain = self._rest_gain()
+        self.last_gain = self.rest_gain
+
+    # --- pieces -----------------------------------------------------------------------------------------
+    @property
+    def formulation(self) -> LmiFormulation:
+        if self._form is None:
+            self._form = LmiFormulation(self.model, self.perf, self.config.gamma2, self.config.wbar, self.inputs,
+                                        self.states, self.scaling)
+        return self._form
+
+    def backend(self) -> Backend:
+        if self._backend is None:
+            self._backend = make_backend(self.config.backend, self.formulation)
+            if self.config.time_limit_s is not None and hasattr(self._backend, "time_limit_s"):
+                self._backend.time_limit_s = self.config.time_limit_s
+        return self._backend
+
+    def _rest_gain(self) -> Matrix:
+        if self.g2w2 <= self.alpha2_bound:
+            return self._f
+        r = self._sdp(np.zeros(N_STATES))
+        if r.v is None:
+            raise ConfigError(
+                f"mpc: the constraints (u_max = {self.config.u_max}, defl_max = {self.config.defl_max}) cannot be "
+                f"guaranteed even at rest with gamma2 = {self.config.gamma2:g}, wbar = {self.config.wbar:g} "
+                f"(SDP at x0 = 0: {r.status} {r.detail}); raise the limits or lower wbar"
+            )
+        return self.formulation.physical(*self.formulation.unpack(r.v))[3]
+
+    def _sdp(self, x0: Vector) -> BackendResult:
+        try:
+            return self.backend().solve(x0)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            return BackendResult(None, "failed", 0, f"{type(exc).__name__}: {exc}")
+
+    def reset(self) -> None:
+        self.last_gain = self.rest_gain
+
+    # --- the solve --------------------------------------------------------------------------------------
+    def solve(self, x0: Vector) -> LmiResult:
+        """The gain for state x0 (10,), SI units."""
+        t0 = time.perf_counter()
+        x0 = np.asarray(x0, dtype=float)
+        alpha2 = float(x0 @ self._x @ x0) + self.g2w2
+        if self.config.use_certificate and alpha2 <= self.alpha2_bound:
+            self.last_gain = self._f
+            return LmiResult(self._f, "certificate", alpha2, "optimal", (time.perf_counter() - t0) * 1e3, None)
+        if not np.any(x0 / self.scaling.sx):
+            self.last_gain = self.rest_gain
+            return LmiResult(self.rest_gain, "x0-zero", self.g2w2, "optimal", (time.perf_counter() - t0) * 1e3, None,
+                             detail="x0 = 0: F not determined by the objective; rest gain used")
+        r = self._sdp(x0)
+        name = self.config.backend
+        if r.v is None:
+            return LmiResult(self.last_gain, "last-gain", None, r.status, (time.perf_counter() - t0) * 1e3, name,
+                             r.iterations, r.detail)
+        form = self.formulation
+        a2, q, y, f = form.physical(*form.unpack(r.v))
+        if not np.all(np.isfinite(f)):
+            return LmiResult(self.last_gain, "last-gain", None, "failed", (time.perf_counter() - t0) * 1e3, name,
+                             r.iterations, "non-finite gain from the SDP")
+        detail = r.detail
+        fp = self.polish(a2, q)
+        if fp is not None:
+            f, y = fp, fp @ q
+            detail = (detail + "; " if detail else "") + "gain polished"
+        self.last_gain = f
+        return LmiResult(f, "sdp", a2, r.status, (time.perf_counter() - t0) * 1e3, name, r.iterations, detail, q, y)
+
+    def polish(self, alpha2: float, q: Matrix) -> Matrix | None:
+        """The best gain for the solver's P = alpha^2 Q^-1, if it keeps (19)-(20); else None.
+
+        Completion of squares in (14) (Dzw = 0): with Pt = P + P B1 (gamma^2 I - B1'PB1)^-1 B1'P,
+        K(P, F) <= 0 <=> (A+B2F)'Pt(A+B2F) - P + (Cz+DzuF)'(Cz+DzuF) <= 0, whose left side is smallest at
+        F_P = -(Dzu'Dzu + B2'Pt B2)^-1 (B2'Pt A + Dzu'Cz). So (alpha^2, Q, F_P Q) satisfies (17)-(18) whenever
+        the solver's point does, with the same objective; the SDP determines F only to ~sqrt(gap), F_P to ~gap.
+        """
+        m, perf = self.model, self.perf
+        p = alpha2 * np.linalg.inv(q)
+        p = 0.5 * (p + p.T)
+        b1 = m.B1
+        gw = self.config.gamma2 * np.eye(b1.shape[1]) - b1.T @ p @ b1
+        if np.linalg.eigvalsh(gw).min() <= 0:
+            return None
+        pt = p + p @ b1 @ np.linalg.solve(gw, b1.T @ p)
+        lhs = perf.Dzu.T @ perf.Dzu + m.B2.T @ pt @ m.B2
+        fp: Matrix = -np.linalg.solve(lhs, m.B2.T @ pt @ m.A + perf.Dzu.T @ perf.Cz).astype(np.float64)
+        if not np.all(np.isfinite(fp)):
+            return None
+        if self.constrained and min(check_constraints(m, self.config, fp, q).values()) < -1e-9:
+            return None
+        return fp
+
+
+def check_constraints(model: DiscreteModel, config: LmiConfig, F: Matrix, Q: Matrix) -> dict[str, float]:
+    """Margins of (19)-(20) at (F, Q) in the paper's variables, computed independently of any solver.
+
+    (19)_j <=> ubar_j^2 I - H_j F Q F' H_j' >= 0 (Schur complement of (19) on Q, with Y = F Q);
+    (20)_j <=> S0_j - (1+wbar^2) E_j (A+B2F) Q (A+B2F)' E_j' >= 0. Returned: lambda_min of each, relative to
+    ubar_j^2 resp. xbar_j^2 (>= 0 when satisfied).
+    """
+    out: dict[str, float] = {}
+    for j, con in enumerate(config.input_constraints()):
+        m = con.ubar**2 * np.eye(con.H.shape[0]) - con.H @ F @ Q @ F.T @ con.H.T
+        out[f"input_{j}"] = float(np.linalg.eigvalsh(m).min()) / con.ubar**2
+    acl = model.A + model.B2 @ F
+    w2 = config.wbar**2
+    for j, scon in enumerate(config.state_constraints()):
+        e = scon.E
+        m = scon.xbar**2 * np.eye(e.shape[0]) - (1 + w2) * (e @ model.B1 @ model.B1.T @ e.T + e @ acl @ Q @ acl.T @ e.T)
+        out[f"state_{j}"] = float(np.linalg.eigvalsh(m).min()) / scon.xbar**2
+    return out
