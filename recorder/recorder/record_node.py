@@ -2,8 +2,10 @@
 
     record --output runs/ [--topic /name:pkg/msg/Type[:best_effort]] ... [--run-config cfg.json] [--meta k=v]
 
-Subscriptions are raw (`raw=True`): the CDR bytes go to the file with no Python decode. Log time is the
-DDS receive time, publish time the publisher's source timestamp, sequence the publication sequence number.
+Subscriptions are raw (`raw=True`): the CDR bytes go to the file with no Python decode. No executor:
+every DRAIN_PERIOD the main loop takes what the subscriptions' queues hold (see `Recorder.drain`),
+~20 us of CPU per message instead of ~110 with rclpy's executor. Log time is the DDS receive time,
+publish time the publisher's source timestamp, sequence the publication sequence number.
 A topic's channel (with the publishers' offered QoS and type hash, as rosbag2 records them) is written
 when its first message arrives; topics that never publish get a channel at the end.
 
@@ -45,6 +47,7 @@ USAGE_ERROR = 2
 WRITE_ERROR = 1
 DEFAULT_DEPTH = 1000  # subscription history: a slow moment in the recorder must not drop 1 kHz messages
 POLL_PERIOD = 0.1  # s: chunk age check and publisher matching
+DRAIN_PERIOD = 0.002  # s between two takes of the queued messages
 DRAIN_QUIET = 0.2  # s without messages that ends the drain after a stop request
 DRAIN_MAX = 2.0  # s: longest drain
 
@@ -125,10 +128,10 @@ class Recorder:
         self.writer = writer
         self.topics = list(topics)
         self.error: str | None = None
-        self.last_message = time.monotonic()
         self._channels: dict[str, int] = {}
         self._matched: dict[str, int] = {}
-        self._subscriptions = []
+        self._subscriptions: list[Any] = []
+        self._stores: list[Any] = []
         for spec in self.topics:
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_LAST,
@@ -141,10 +144,11 @@ class Recorder:
                 else DurabilityPolicy.VOLATILE,
             )
             msg_type = message_class(spec.type_name)
-            self._subscriptions.append(
-                node.create_subscription(msg_type, spec.name, self._callback_for(spec), qos, raw=True)
-            )
-        self.timer = node.create_timer(POLL_PERIOD, self.poll)
+            store = self._store_for(spec)
+            self._stores.append(store)
+
+            # The node is never spun: `drain` takes the messages, so this callback is never called.
+            self._subscriptions.append(node.create_subscription(msg_type, spec.name, store, qos, raw=True))
 
     def _channel(self, spec: TopicSpec) -> int:
         channel = self._channels.get(spec.name)
@@ -157,7 +161,27 @@ class Recorder:
             self._channels[spec.name] = channel
         return channel
 
-    def _callback_for(self, spec: TopicSpec) -> Any:
+    def drain(self) -> int:
+        """Take every message queued on every subscription and write it; return how many.
+
+        The recorder does not use an executor: rclpy's costs ~100 us per callback (wait set, task), which
+        at 1 kHz on seven topics is half a core. The main loop calls this every DRAIN_PERIOD instead, and
+        it takes the messages the DDS reader queues hold (depth --depth, so nothing is overwritten
+        between two calls) with the subscription handle's `take_message`, what the executor itself calls.
+        """
+        taken_total = 0
+        for sub, store in zip(self._subscriptions, self._stores, strict=True):
+            handle = sub.handle
+            while self.error is None:
+                with handle:
+                    taken = handle.take_message(sub.msg_type, True)
+                if taken is None:
+                    break
+                store(*taken)
+                taken_total += 1
+        return taken_total
+
+    def _store_for(self, spec: TopicSpec) -> Any:
         writer = self.writer
 
         def callback(data: bytes, info: dict[str, Any]) -> None:
@@ -175,7 +199,6 @@ class Recorder:
                 )
             except RecordingError as exc:
                 self.error = str(exc)
-            self.last_message = time.monotonic()
 
         return callback
 
@@ -252,7 +275,6 @@ class StopFlag:
 
 def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
 
@@ -275,8 +297,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     rclpy.init(args=full_argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("railmpc_recorder")
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
     try:
         recorder = Recorder(node, writer, topics, args.depth)
     except BaseException:
@@ -284,21 +304,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
     emit_event("ready", path=str(path), topics=[t.name for t in topics])
     try:
+        next_poll = time.monotonic()
         while stop.signal is None and recorder.error is None:
-            executor.spin_once(timeout_sec=POLL_PERIOD)
-        # Drain what is already queued: stop when quiet for DRAIN_QUIET s (or after DRAIN_MAX s).
-        started = time.monotonic()
-        recorder.last_message = started
-        while recorder.error is None and time.monotonic() - recorder.last_message < DRAIN_QUIET:
+            time.sleep(DRAIN_PERIOD)
+            recorder.drain()
+            if time.monotonic() >= next_poll:
+                recorder.poll()
+                next_poll += POLL_PERIOD
+        # Drain what is still arriving: stop when quiet for DRAIN_QUIET s (or after DRAIN_MAX s).
+        started = quiet_since = time.monotonic()
+        while recorder.error is None and time.monotonic() - quiet_since < DRAIN_QUIET:
             if time.monotonic() - started > DRAIN_MAX:
                 break
-            executor.spin_once(timeout_sec=0.02)
+            time.sleep(DRAIN_PERIOD)
+            if recorder.drain():
+                quiet_since = time.monotonic()
     finally:
         recorder.finish()
         emit_event(
             "finished", path=str(path), messages=writer.message_count, counts=writer.counts, error=recorder.error
         )
-        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     if recorder.error is not None:
