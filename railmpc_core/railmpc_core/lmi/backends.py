@@ -63,7 +63,7 @@ class IpmBackend:
 
     name = "ipm"
 
-    def __init__(self, form: LmiFormulation, tol: float = 1e-8, max_iter: int = 60,
+    def __init__(self, form: LmiFormulation, tol: float = 1e-6, max_iter: int = 50,
                  time_limit_s: float | None = None) -> None:
         self.form, self.tol, self.max_iter, self.time_limit_s = form, tol, max_iter, time_limit_s
 

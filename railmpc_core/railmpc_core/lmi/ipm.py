@@ -58,6 +58,9 @@ class _Group:
         self.k = len(blocks)
         self.F0 = np.array([b.F0 for b in blocks])
         self.F = np.stack([b.F for b in blocks], axis=1)
+        self.m = m
+        # (k, n, m n) layout: S^-1 F_j for all j of block b is one matrix product
+        self.F_rows = np.ascontiguousarray(self.F.transpose(1, 2, 0, 3)).reshape(self.k, self.n, m * self.n)
         self.flat = self.F.reshape(m, -1)
         self.sflat = sp.csr_matrix(self.flat)
         self.sflat_t = sp.csr_matrix(self.flat.T)
@@ -65,6 +68,14 @@ class _Group:
 
     def apply(self, v: Vector) -> Matrix:
         out: Matrix = self.F0 + self.lin(v)
+        return out
+
+    def schur_terms(self, sinv: Matrix, z: Matrix) -> Matrix:
+        """T with T[j] = S^-1 F_j Z for every variable j, flattened as (m, k n^2) like self.flat."""
+        k, n, m = self.k, self.n, self.m
+        t1 = (sinv @ self.F_rows).reshape(k, n * m, n)  # [b, (p, j), q] = (S^-1 F_j)_pq
+        t = (t1 @ z).reshape(k, n, m, n)  # [b, p, j, r]
+        out: Matrix = np.ascontiguousarray(t.transpose(2, 0, 1, 3)).reshape(m, k * n * n)
         return out
 
     def lin(self, v: Vector) -> Matrix:
@@ -186,7 +197,7 @@ def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter
         schur = np.zeros((m, m))
         base = rd.copy()
         for g, it in zip(groups, its, strict=True):
-            t = (it.sinv @ g.F @ it.z).reshape(m, -1)  # S^-1 F_j Z, batched over j and blocks
+            t = g.schur_terms(it.sinv, it.z) if g.k > 1 else (it.sinv @ g.F @ it.z).reshape(m, -1)
             schur += g.sflat @ t.T
             base += g.adjoint(it.z @ it.rp @ it.sinv)
         schur = 0.5 * (schur + schur.T)
