@@ -97,7 +97,9 @@ class ControllerNode(Node):
         self.solve_max = 0.0
         self.solve_sum = 0.0
         self.stall_at = int(p["debug_stall_at_step"])
-        self.create_subscription(c.JointState, c.VEHICLE_TOPIC, self.on_vehicle, c.CONTROL_QOS)
+        self.create_subscription(
+            c.JointState, c.VEHICLE_TOPIC, self.on_vehicle, c.CONTROL_QOS, event_callbacks=c.hot_subscription_events()
+        )
         self.create_subscription(c.Bool, c.ESTOP_TOPIC, self.on_estop, c.ESTOP_QOS)
         self.create_service(Trigger, f"~/{c.ESTOP_RESET_SERVICE}", self.on_reset_estop)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)

@@ -155,13 +155,18 @@ class SafeActuator:
 
     # ---- watchdog --------------------------------------------------------------------------------
     def _watchdog(self) -> None:
-        while not self._stop.is_set():
-            timeout = self.limits.watchdog_timeout
-            self._stop.wait(min(timeout / 5, 0.002))
+        idle = 0.001  # poll period while not armed (no command yet, or already tripped)
+        pause = idle
+        while not self._stop.wait(pause):
+            pause = idle
             with self.lock:
                 if not self.active or self.last_fresh is None or self.tripped:
                     continue
-                if self.clock() - self.last_fresh > timeout:
+                timeout = self.limits.watchdog_timeout
+                left = self.last_fresh + timeout - self.clock()
+                if left > 0:  # sleep until the newest command would expire
+                    pause = left + 50e-6
+                else:
                     self.tripped = True
                     self.counters["watchdog_trips"] += 1
                     if self.logger is not None and self.counters["watchdog_trips"] == 1:

@@ -36,7 +36,9 @@ sensor_msgs/JointState                  pushing the body up): ``name =          
                                         "safety" (a zero from the watchdog or
                                         e-stop, repeating the last stamp).
 ``/railmpc/step``                       the step handshake: the sim is at step  STEP_QOS (reliable,
-std_msgs/Header                         k and needs w[k] (and u[k]): stamp t_k, keep-last 1). sim -> track.
+std_msgs/Header                         k and needs w[k] (and u[k]): stamp t_k, keep-last 1). sim -> track,
+                                        sent at every STEP_EVERY-th step and    (STEP_EVERY < LOOKAHEAD,
+                                        whenever the sim waits for w[k].        so w[k] is always there).
                                         ``frame_id`` = the run mode
                                         (``lockstep`` or ``realtime``).
 ``/railmpc/estop``                      emergency stop: ``data = true``         ESTOP_QOS (reliable,
@@ -77,6 +79,7 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from railmpc_core.vehicle import OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -117,6 +120,7 @@ SAFETY_FRAME = "safety"  # header.frame_id of a zero commanded by the safety lay
 
 # ---- QoS -----------------------------------------------------------------------------------------
 LOOKAHEAD = 8  # samples the track node may publish ahead of the newest step it saw
+STEP_EVERY = LOOKAHEAD // 2  # the sim publishes /railmpc/step at every STEP_EVERY-th step (and when waiting)
 RESEND_PERIOD = 0.02  # s of wall time the lock-step sim waits before re-publishing a step
 
 CONTROL_QOS = QoSProfile(
@@ -167,3 +171,13 @@ TOPICS: tuple[tuple[str, type, QoSProfile], ...] = (
     (CLOCK_TOPIC, Clock, CLOCK_QOS),
     (DIAGNOSTICS_TOPIC, DiagnosticArray, DIAGNOSTICS_QOS),
 )
+
+
+def hot_publisher_events() -> PublisherEventCallbacks:
+    """No QoS-event handlers on the per-step publishers: each one costs executor time every wake-up."""
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def hot_subscription_events() -> SubscriptionEventCallbacks:
+    """No QoS-event handlers on the per-step subscriptions (see hot_publisher_events)."""
+    return SubscriptionEventCallbacks(use_default_callbacks=False)

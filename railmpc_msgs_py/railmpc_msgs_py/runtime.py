@@ -31,7 +31,11 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Run one node until SIGINT/SIGTERM or `request_stop()`; 0 on a clean stop, 2 on a config error."""
     from railmpc_core.errors import ConfigError
 
-    rclpy.init(args=sys.argv if argv is None else argv)
+    try:
+        rclpy.init(args=sys.argv if argv is None else argv)
+    except Exception as exc:  # noqa: BLE001 - rcl's own error (bad --ros-args, unreadable parameter file)
+        print(f"error: cannot start: {exc}", file=sys.stderr, flush=True)
+        return CONFIG_EXIT
     node: Node | None = None
     try:
         try:

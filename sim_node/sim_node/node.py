@@ -137,13 +137,19 @@ class SimNode(Node):
         self.rejections = Rejections(self.get_logger())
         self.cmd_guard = StampGuard(c.ACTUATOR_TOPIC)
 
-        self.pub_vehicle = self.create_publisher(c.JointState, c.VEHICLE_TOPIC, c.CONTROL_QOS)
-        self.pub_susp = self.create_publisher(c.JointState, c.SUSPENSION_TOPIC, c.CONTROL_QOS)
-        self.pub_step = self.create_publisher(c.Header, c.STEP_TOPIC, c.STEP_QOS)
-        self.pub_clock = self.create_publisher(c.Clock, c.CLOCK_TOPIC, c.CLOCK_QOS)
+        pub_events, sub_events = (
+            {"event_callbacks": c.hot_publisher_events()},
+            {"event_callbacks": c.hot_subscription_events()},
+        )
+        self.pub_vehicle = self.create_publisher(c.JointState, c.VEHICLE_TOPIC, c.CONTROL_QOS, **pub_events)
+        self.pub_susp = self.create_publisher(c.JointState, c.SUSPENSION_TOPIC, c.CONTROL_QOS, **pub_events)
+        self.pub_step = self.create_publisher(c.Header, c.STEP_TOPIC, c.STEP_QOS, **pub_events)
+        self.pub_clock = self.create_publisher(c.Clock, c.CLOCK_TOPIC, c.CLOCK_QOS, **pub_events)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
-        self.sub_track = self.create_subscription(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS)
-        self.sub_cmd = self.create_subscription(c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS)
+        self.sub_track = self.create_subscription(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS, **sub_events)
+        self.sub_cmd = self.create_subscription(
+            c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS, **sub_events
+        )
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode}: {self.n} steps of {self.dt:g} s")
         if self.mode == "lockstep":
@@ -210,7 +216,7 @@ class SimNode(Node):
                 self.latency[j] = now - self.pub_time[j]
 
     # ---- stepping ------------------------------------------------------------------------------
-    def publish_step(self) -> None:
+    def publish_step(self, resend: bool = False) -> None:
         """Measure m[k] and publish it (vehicle first: it is on the critical path)."""
         k = self.k
         m = self.plant.measure()
@@ -218,7 +224,8 @@ class SimNode(Node):
         stamp = self.clock.stamp(k)
         self.pub_time[k] = time.monotonic()
         self.pub_vehicle.publish(encode_vehicle(stamp, m))
-        self.pub_step.publish(encode_step(stamp, self.mode))
+        if resend or k % c.STEP_EVERY == 0 or k not in self.track_buf:
+            self.pub_step.publish(encode_step(stamp, self.mode))
         self.pub_clock.publish(encode_clock(stamp))
         if self.p["publish_suspension"]:
             x = m[:10]
@@ -257,7 +264,7 @@ class SimNode(Node):
             return
         if now - self.t_published > c.RESEND_PERIOD:
             self.counters["resends"] += 1
-            self.publish_step()
+            self.publish_step(resend=True)
 
     def wait_for_graph(self) -> bool:
         """realtime: wait until controller and track are connected and w[0] is here."""

@@ -55,8 +55,12 @@ class TrackNode(Node):
         self.resent = 0
         self.rejections = Rejections(self.get_logger())
         self.guard = StampGuard(c.STEP_TOPIC)
-        self.pub = self.create_publisher(c.JointState, c.TRACK_TOPIC, c.TRACK_QOS)
-        self.create_subscription(c.Header, c.STEP_TOPIC, self.on_step, c.STEP_QOS)
+        self.pub = self.create_publisher(
+            c.JointState, c.TRACK_TOPIC, c.TRACK_QOS, event_callbacks=c.hot_publisher_events()
+        )
+        self.create_subscription(
+            c.Header, c.STEP_TOPIC, self.on_step, c.STEP_QOS, event_callbacks=c.hot_subscription_events()
+        )
         self.diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.track.description}: {len(self.w)} samples at {vehicle.sample_time:g} s")

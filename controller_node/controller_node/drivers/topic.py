@@ -23,7 +23,9 @@ class TopicDriver(ActuatorDriver):
         self.writes = 0
 
     def configure(self, node: Any, params: dict[str, Any]) -> None:
-        self.pub = node.create_publisher(c.JointState, c.ACTUATOR_TOPIC, c.CONTROL_QOS)
+        self.pub = node.create_publisher(
+            c.JointState, c.ACTUATOR_TOPIC, c.CONTROL_QOS, event_callbacks=c.hot_publisher_events()
+        )
 
     def write_forces(self, stamp_ns: int, forces: Vector) -> None:
         if self.pub is None:
