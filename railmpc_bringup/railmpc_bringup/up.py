@@ -179,7 +179,18 @@ def rms_json(controller: str, measurements: np.ndarray, forces: np.ndarray) -> d
         return None  # too few samples for the confidence intervals
 
 
+def absolute_paths(args: argparse.Namespace) -> None:
+    """The nodes run in the run directory: make every file argument absolute first."""
+    for key in ("params", "ros_params", "workspace"):
+        value = getattr(args, key)
+        if value:
+            setattr(args, key, str(Path(value).resolve()))
+    if args.track.startswith("csv:") and len(args.track) > 4:
+        args.track = "csv:" + str(Path(args.track[4:]).resolve())
+
+
 def run_up(args: argparse.Namespace) -> dict[str, Any]:
+    absolute_paths(args)
     ws = Path(args.workspace) if args.workspace else workspace()
     ros_params = Path(args.ros_params) if args.ros_params else ws / "params" / "railmpc.yaml"
     domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
@@ -216,6 +227,9 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     summary_path = run_dir / "sim_summary.json"
     sim = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     diag = {node: counters(values) for node, values in sorted(listener.latest.items())}
+    if sim:  # the sim's own end-of-run counters are authoritative (its last /diagnostics may be missed)
+        diag["sim"] = {**diag.get("sim", {}), **{k: v for k, v in sim.items() if isinstance(v, int | float)}}
+        diag["sim"].update(sim.get("rejections", {}))
     controller_name = str(diag.get("controller", {}).get("controller", args.controller))
     rms = None
     run_file = run_dir / "sim_run.npz"

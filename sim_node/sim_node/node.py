@@ -366,8 +366,8 @@ class SimNode(Node):
             tmp.replace(path / "sim_summary.json")
         self.publish_diagnostics()
         self.get_logger().info(f"done: {summary['steps']} steps, {summary['steps_per_s']:.0f} steps/s")
-        if self.p["exit_when_done"]:
-            request_stop()
+        if self.p["exit_when_done"]:  # after a moment, so that the last /diagnostics gets out
+            self.create_timer(0.3, request_stop)
 
     def publish_diagnostics(self) -> None:
         values: dict[str, object] = {"step": self.k, "steps": self.n, "finished": self.finished, **self.counters}
