@@ -185,6 +185,25 @@ class RunSeries:
     run_config: dict[str, str]
     filled_forces: int = 0  # samples whose u[k] came from the suspension topic
 
+    @property
+    def first_step(self) -> int:
+        """k of the first recorded sample (0 when the log starts with the run)."""
+        return int(round(self.time[0] / self.dt))
+
+    @property
+    def missing_samples(self) -> int:
+        """Samples absent from the log between t_0 = 0 and the last recorded one (gaps and a late start)."""
+        return int(round(self.time[-1] / self.dt)) + 1 - int(self.time.size)
+
+    def coverage_warning(self) -> str | None:
+        if self.missing_samples <= 0:
+            return None
+        return (
+            f"{self.path}: {self.missing_samples} of the run's samples up to t = {self.time[-1]:g} s are not in the "
+            f"log (first recorded sample stamped {self.time[0]:g} s); the RMS is over the {self.time.size} "
+            "recorded samples only"
+        )
+
 
 def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -> RunSeries:
     """Read one log and build m[k], u[k] aligned by stamp (see the module docstring)."""
@@ -255,8 +274,9 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
 
 
 def skip_samples(run: RunSeries, skip: float) -> int:
-    """Samples skipped for `skip` s of transient, as `railmpc simulate` rounds it; LogError if too long."""
-    n_skip = int(round(skip / run.dt))
+    """Recorded samples stamped before `skip` s of run time (= round(skip/dt), as `railmpc simulate`, when the
+    log starts at t_0 = 0); LogError when too few remain for the confidence intervals."""
+    n_skip = int(np.searchsorted(run.time, skip - 0.5 * run.dt))
     if run.time.size - n_skip < 2 * DEFAULT_BATCHES:
         raise LogError(
             f"{run.path}: {run.time.size} samples ({run.time.size * run.dt:g} s) leave too few after "
@@ -281,6 +301,8 @@ def run_json(run: RunSeries, rms: RmsResult, skip: float) -> dict[str, Any]:
         "counts": run.counts,
         "truncated": run.truncated,
         "forces_from_suspension": run.filled_forces,
+        "first_sample_s": float(run.time[0]),
+        "missing_samples": run.missing_samples,
         "seed": run.run_config.get("seed"),
     }
 
@@ -307,8 +329,9 @@ def run_command(args: argparse.Namespace) -> int:
     try:
         for path in args.runs:
             run = load_run(path, overrides)
-            if run.truncated:
-                sys.stderr.write(f"railmpc analyse: warning: {run.truncated}\n")
+            for warning in (run.truncated, run.coverage_warning()):
+                if warning:
+                    sys.stderr.write(f"railmpc analyse: warning: {warning}\n")
             rms = analyse_run(run, args.skip)
             runs.append(run)
             rows.append((f"{run.label} ({Path(path).name})", run_json(run, rms, args.skip)))

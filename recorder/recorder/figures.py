@@ -55,7 +55,7 @@ def time_series_figure(runs: Sequence[Any], kind: str, title: str, skip: float) 
             ax.set_ylabel(ylabel.replace(" (", "\n("), fontsize=8)
     for ax in axes[:, 0]:
         if skip > 0:
-            ax.axvspan(min(r.time[0] for r in runs), min(r.time[0] for r in runs) + skip, color="0.9", zorder=0)
+            ax.axvspan(0.0, skip, color="0.9", zorder=0, label=f"skipped transient ({skip:g} s)")
         ax.grid(True, linewidth=0.3)
         ax.tick_params(labelsize=8)
     axes[-1, 0].set_xlabel("time (s)")
@@ -69,7 +69,7 @@ def time_series_figure(runs: Sequence[Any], kind: str, title: str, skip: float) 
 def psd_figure(runs: Sequence[Any], skip: float) -> Any:
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(8.0, 7.2), squeeze=False)
     for run in runs:
-        start = int(round(skip / run.dt))
+        start = int(np.searchsorted(run.time, skip - 0.5 * run.dt))  # as the analyser skips
         acc = run.measurements[start:, ACCELERATIONS]
         fs = 1.0 / run.dt
         nperseg = min(acc.shape[0], max(256, int(4 * fs)))  # ~0.25 Hz resolution

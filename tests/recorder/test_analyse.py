@@ -189,3 +189,22 @@ def test_read_log_reports_a_missing_footer(tmp_path: Path) -> None:
     full = write_run(tmp_path / "full.mcap", m, u, DT, chunk_size=4096)
     contents = read_log(full)
     assert contents.complete and contents.truncated is None and "railmpc" in contents.metadata
+
+
+def test_missing_samples_are_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from recorder.mcap_writer import McapWriter
+    from synthetic import JOINT_STATE, ROLES, joint_state_cdr
+
+    m, u = sinusoid_run(12.0)
+    path = tmp_path / "late.mcap"
+    with McapWriter(path, run_config={"contract_topics": json.dumps(ROLES)}) as w:
+        v, a = (w.add_topic(ROLES[r], JOINT_STATE) for r in ("vehicle", "actuator"))
+        for k in range(700, m.shape[0]):  # the recorder matched the publisher late, and lost one sample
+            if k != 5000:
+                w.write(v, joint_state_cdr(k * 1_000_000, [], position=m[k]), k, k)
+                w.write(a, joint_state_cdr(k * 1_000_000, [], effort=u[k]), k, k)
+    code, data, err = analyse_json(capsys, str(path), "--skip", "1")
+    assert code == 0, err
+    (run,) = data["runs"]
+    assert run["missing_samples"] == 701 and run["first_sample_s"] == pytest.approx(0.7)
+    assert "701 of the run's samples" in err and "late.mcap" in err
