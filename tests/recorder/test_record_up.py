@@ -1,0 +1,41 @@
+"""A lock-step `railmpc up` run recorded by the recorder: the log holds the sim's own samples to the bit."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from recorder.analyse import analyse_run, load_run
+from recorder.control import start_recorder
+
+REPO = Path(__file__).resolve().parents[2]
+SIM_EXE = REPO / "ros2_ws/install/sim_node/lib/sim_node/sim"
+
+
+@pytest.mark.skipif(not SIM_EXE.exists(), reason="ros2_ws is not built (make setup)")
+def test_lockstep_up_run_is_recorded_to_the_bit(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    rec = start_recorder(tmp_path / "rec", env=ros_env, run_config={"controller": "skyhook", "seed": 3})
+    run_dir = tmp_path / "up"
+    up = subprocess.run(
+        [sys.executable, "-m", "railmpc_core.cli.main", "up", "--controller", "skyhook", "--duration", "2",
+         "--seed", "3", "--domain-id", ros_env["ROS_DOMAIN_ID"], "--run-dir", str(run_dir), "--json"],
+        env=ros_env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    result = rec.stop()
+    assert up.returncode == 0, up.stderr
+    summary = json.loads(up.stdout)
+    sim = np.load(run_dir / "sim_run.npz")
+    run = load_run(result.path)
+    k0, n = run.first_step, run.time.size
+    # Every sample from the first one the recorder received on is there, equal to what the sim computed.
+    assert run.missing_samples == k0 and k0 + n == summary["steps"] == 2000
+    np.testing.assert_array_equal(run.measurements, sim["measurements"][k0 : k0 + n])
+    np.testing.assert_array_equal(run.forces, sim["forces"][k0 : k0 + n])
+    if k0 == 0:  # the whole run: the analyser's RMS is `railmpc up`'s own summary
+        ours = analyse_run(run, 0.0).to_json()
+        for group in ("acc_pctg", "defl_mm", "force_kN"):
+            assert ours[group] == pytest.approx(summary["rms"][group], rel=1e-12)
