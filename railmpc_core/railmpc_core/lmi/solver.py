@@ -180,6 +180,8 @@ class LmiMpcSolver:
         self._f = self.oracle.F
         self._form: LmiFormulation | None = None
         self._backend: Backend | None = None
+        if self.constrained or not cfg.use_certificate:
+            self.backend()  # build the conic data now, not inside the first timed solve
         self.rest_gain = self._rest_gain()
         self.last_gain = self.rest_gain
 

@@ -1,0 +1,182 @@
+"""`railmpc bench lmi`: latency and success of each LMI path and backend, with the plain cvxpy baseline.
+
+States: a fixed set (seeded) drawn from the stationary state distribution of the oracle closed loop on
+white track velocity (the leading/trailing delay ignored), each scaled by one of SCALES so that the
+certificate holds on part of them and the constraints (19)-(20) bind on the rest. Constraints: the
+documented values u_max = 60 kN, defl_max = 60 mm. A solve is a success when it returns an SDP gain whose
+(19)-(20) margins (check_constraints, in the paper's variables) are >= -1e-6 and alpha^2 is not below the
+unconstrained optimum; for the reference backends also alpha^2 within 1e-4 of the default backend's.
+Baseline: (17)-(20) exactly as printed, cvxpy + Clarabel, on the same states.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from railmpc_core.cli.common import add_vehicle_options, vehicle_params
+from railmpc_core.lmi.backends import REFERENCE_BACKENDS, CvxpyPaperBaseline
+from railmpc_core.lmi.solver import (
+    DEFAULT_BACKEND,
+    SUGGESTED_DEFL_MAX,
+    SUGGESTED_U_MAX,
+    LmiConfig,
+    LmiMpcSolver,
+    check_constraints,
+)
+from railmpc_core.track import white_noise_intensity
+from railmpc_core.vehicle import discrete_model
+
+SCALES = (0.5, 1.0, 1.5, 2.0)
+TARGETS = {"certificate_p99_us": 50.0, "sdp_p50_ms": 10.0, "sdp_p99_ms": 25.0, "sdp_success": 1.0,
+           "baseline_ratio": 10.0}
+
+
+def bench_states(solver: LmiMpcSolver, w_variance: float, n: int, seed: int) -> list[np.ndarray]:
+    m = solver.model
+    acl = m.A + m.B2 @ solver.oracle.F
+    cov = scipy.linalg.solve_discrete_lyapunov(acl, w_variance * m.B1 @ m.B1.T)
+    chol = np.linalg.cholesky(cov)
+    rng = np.random.default_rng(seed)
+    return [SCALES[i % len(SCALES)] * chol @ rng.standard_normal(cov.shape[0]) for i in range(n)]
+
+
+def pct(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
+
+
+def summary(lat: list[float], ok: int, n: int, unit: str) -> dict[str, Any]:
+    return {f"p50_{unit}": pct(lat, 50), f"p99_{unit}": pct(lat, 99), f"max_{unit}": max(lat) if lat else math.nan,
+            "n": n, "success": ok, "success_rate": ok / n if n else math.nan}
+
+
+def verified(solver: LmiMpcSolver, x0: np.ndarray, r: Any) -> bool:
+    if r.path != "sdp" or r.Q is None or r.alpha2 is None:
+        return False
+    margins = check_constraints(solver.model, solver.config, r.F, r.Q)
+    floor = float(x0 @ solver.oracle.X @ x0) + solver.g2w2
+    return min(margins.values(), default=0.0) >= -1e-6 and r.alpha2 >= floor * (1 - 1e-6)
+
+
+def run_bench(args: argparse.Namespace) -> dict[str, Any]:
+    p = vehicle_params(args)
+    model = discrete_model(p)
+    wvar = white_noise_intensity(p) / p.sample_time
+    cfg = LmiConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
+    solver = LmiMpcSolver(model, cfg, w_variance=wvar)
+    states = bench_states(solver, wvar, args.states, args.seed)
+    out: dict[str, Any] = {"states": len(states), "seed": args.seed, "scales": list(SCALES),
+                           "constraints": {"u_max_N": cfg.u_max, "defl_max_m": cfg.defl_max, "wbar": cfg.wbar,
+                                           "gamma2": cfg.gamma2}}
+    # certificate path: every state whose oracle point passes (19)-(20), timed from outside, repeated
+    cert_states = [x for x in states if float(x @ solver.oracle.X @ x) + solver.g2w2 <= solver.alpha2_bound]
+    binding = [x for x in states if float(x @ solver.oracle.X @ x) + solver.g2w2 > solver.alpha2_bound]
+    out["binding_fraction"] = len(binding) / len(states)
+    lat_us: list[float] = []
+    ok = 0
+    for x in cert_states:
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            r = solver.solve(x)
+            lat_us.append((time.perf_counter() - t) * 1e6)
+        ok += r.path == "certificate"
+    out["certificate"] = summary(lat_us, ok, len(cert_states), "us")
+    # SDP path, default backend, every binding state
+    lat, ok = [], 0
+    ref_alpha: list[float | None] = []
+    iters: list[int] = []
+    statuses: dict[str, int] = {}
+    for x in binding:
+        solver.reset()
+        t = time.perf_counter()
+        r = solver.solve(x)
+        lat.append((time.perf_counter() - t) * 1e3)
+        good = verified(solver, x, r)
+        ok += good
+        ref_alpha.append(r.alpha2 if good else None)
+        iters.append(r.iterations)
+        statuses[r.status] = statuses.get(r.status, 0) + 1
+    sdp = {DEFAULT_BACKEND: {**summary(lat, ok, len(binding), "ms"),
+                             "iterations_p50": pct([float(i) for i in iters], 50), "statuses": statuses}}
+    k = min(args.reference_states, len(binding))
+    sdp[DEFAULT_BACKEND + "_first_k"] = summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")
+    for name in args.backends:
+        ref = LmiMpcSolver(model, LmiConfig(u_max=cfg.u_max, defl_max=cfg.defl_max, backend=name), w_variance=wvar)
+        kk = min(k, args.scs_states) if name == "scs" else k
+        lat_b, ok_b = [], 0
+        for x, a_ref in zip(binding[:kk], ref_alpha[:kk], strict=True):
+            ref.reset()
+            t = time.perf_counter()
+            r = ref.solve(x)
+            lat_b.append((time.perf_counter() - t) * 1e3)
+            if verified(ref, x, r) and a_ref is not None and r.alpha2 is not None:
+                ok_b += abs(r.alpha2 / a_ref - 1) <= 1e-4
+        sdp[name] = summary(lat_b, ok_b, kk, "ms")
+    out["sdp"] = sdp
+    if not args.no_baseline:
+        base = CvxpyPaperBaseline(model, solver.perf, cfg.gamma2, cfg.wbar, solver.inputs, solver.states)
+        lat_b, ok_b = [], 0
+        for x in binding[:k]:
+            rb = base.solve(x)
+            lat_b.append(rb.solve_ms)
+            ok_b += rb.status == "optimal"
+        out["baseline_cvxpy_paper"] = {**summary(lat_b, ok_b, k, "ms"), "note": "(17)-(20) as printed, cvxpy+Clarabel"}
+        first = sdp[DEFAULT_BACKEND + "_first_k"]["p50_ms"]
+        out["baseline_ratio_p50"] = out["baseline_cvxpy_paper"]["p50_ms"] / first if first else math.nan
+        if "cvxpy" in sdp:
+            out["cvxpy_scaled_ratio_p50"] = sdp["cvxpy"]["p50_ms"] / first if first else math.nan
+    out["targets"] = TARGETS
+    return out
+
+
+def cmd_bench_lmi(args: argparse.Namespace) -> int:
+    out = run_bench(args)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    c = out["certificate"]
+    lines = [f"{out['states']} states (seed {out['seed']}), constraints bind on {100 * out['binding_fraction']:.0f} %",
+             f"certificate: p50 {c['p50_us']:.1f} us, p99 {c['p99_us']:.1f} us, success {c['success']}/{c['n']}"]
+    for name, s in out["sdp"].items():
+        lines.append(f"sdp {name:14s}: p50 {s['p50_ms']:8.1f} ms, p99 {s['p99_ms']:8.1f} ms, "
+                     f"success {s['success']}/{s['n']}")
+    if "baseline_cvxpy_paper" in out:
+        b = out["baseline_cvxpy_paper"]
+        lines.append(f"baseline (paper form, cvxpy+Clarabel): p50 {b['p50_ms']:.1f} ms, "
+                     f"success {b['success']}/{b['n']}; ratio {out['baseline_ratio_p50']:.1f}x")
+    if "cvxpy_scaled_ratio_p50" in out:
+        lines.append(f"cvxpy+Clarabel on the scaled form / {DEFAULT_BACKEND}: {out['cvxpy_scaled_ratio_p50']:.1f}x")
+    print("\n".join(lines))
+    return 0
+
+
+def register_lmi(bench_subparsers: Any) -> None:
+    b = bench_subparsers.add_parser("lmi", help="LMI-MPC latency/success per path and backend, cvxpy baseline")
+    b.add_argument("--states", type=int, default=200, help="number of states (default: %(default)s)")
+    b.add_argument("--seed", type=int, default=0, help="(default: %(default)s)")
+    b.add_argument("--repeat", type=int, default=20, help="timings per certificate state (default: %(default)s)")
+    b.add_argument("--reference-states", type=int, default=10,
+                   help="binding states given to the reference backends and the baseline (default: %(default)s)")
+    b.add_argument("--scs-states", type=int, default=3, help="at most this many for SCS (slow) (default: %(default)s)")
+    b.add_argument("--backends", type=lambda t: [x for x in t.split(",") if x], default=list(REFERENCE_BACKENDS),
+                   help="reference backends, comma-separated (default: %(default)s)")
+    b.add_argument("--no-baseline", action="store_true", help="skip the cvxpy baseline")
+    add_vehicle_options(b)
+    b.set_defaults(func=cmd_bench_lmi)
+
+
+def register(subparsers: Any) -> None:
+    """`railmpc bench lmi`; if a `bench` parser already exists, `lmi` is added to it."""
+    existing = subparsers.choices.get("bench")
+    if existing is not None:
+        sub = next(a for a in existing._actions if isinstance(a, argparse._SubParsersAction))
+    else:
+        bench = subparsers.add_parser("bench", help="benchmarks")
+        sub = bench.add_subparsers(dest="bench", required=True, metavar="BENCH", parser_class=type(bench))
+    register_lmi(sub)
