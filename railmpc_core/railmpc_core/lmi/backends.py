@@ -29,7 +29,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint
-from railmpc_core.lmi.ipm import LmiBlock, solve_lmi
+from railmpc_core.lmi.ipm import LmiBlock, LmiProblem
 from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
 
@@ -67,10 +67,13 @@ class IpmBackend:
                  time_limit_s: float | None = None) -> None:
         self.form, self.tol, self.max_iter, self.time_limit_s = form, tol, max_iter, time_limit_s
 
+        self.problem = LmiProblem(form.q, [LmiBlock(f0, fb) for f0, fb in zip(form.F0_blocks, form.F_blocks,
+                                                                                 strict=True)])
+
     def solve(self, x0: Vector) -> BackendResult:
         f = self.form
-        blocks = [LmiBlock(f0, fb) for f0, fb in zip(f.f0_blocks_for(x0), f.F_blocks, strict=True)]
-        r = solve_lmi(f.q, blocks, tol=self.tol, max_iter=self.max_iter, time_limit_s=self.time_limit_s)
+        self.problem.set_f0(0, f.f0_blocks_for(x0)[0])  # only (17h) depends on x0
+        r = self.problem.solve(tol=self.tol, max_iter=self.max_iter, time_limit_s=self.time_limit_s)
         if r.status == "optimal":
             return BackendResult(r.v, "optimal", r.iterations)
         # Close to a singular optimum Cholesky of S or Z can fail one step before the stopping test:

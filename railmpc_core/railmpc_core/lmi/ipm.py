@@ -40,6 +40,16 @@ class IpmResult:
     dobj: float
     pres: float  # relative primal residual
     dres: float  # relative dual residual
+    warm: WarmPoint | None = None
+
+
+@dataclass
+class WarmPoint:
+    """An interior iterate (v, S per group, Z per group) to restart from."""
+
+    v: Vector
+    S: list[Matrix]
+    Z: list[Matrix]
 
 
 @dataclass
@@ -56,7 +66,7 @@ class _Group:
     def __init__(self, blocks: Sequence[LmiBlock], m: int) -> None:
         self.n = blocks[0].F0.shape[0]
         self.k = len(blocks)
-        self.F0 = np.array([b.F0 for b in blocks])
+        self.F0 = np.array([b.F0 for b in blocks], dtype=float)
         self.F = np.stack([b.F for b in blocks], axis=1)
         self.m = m
         # (k, n, m n) layout: S^-1 F_j for all j of block b is one matrix product
@@ -150,20 +160,54 @@ def _steps(its: Sequence[_Iterate], ds: Sequence[Matrix], dz: Sequence[Matrix], 
     return min(1.0, fraction * ap), min(1.0, fraction * ad)
 
 
+class LmiProblem:
+    """(P)/(D) with its blocks grouped by size once; constant terms F0 can be replaced between solves."""
+
+    def __init__(self, q: Vector, blocks: Sequence[LmiBlock]) -> None:
+        self.q = np.asarray(q, dtype=float)
+        m = self.q.shape[0]
+        sizes = sorted({b.F0.shape[0] for b in blocks})
+        self.groups = [_Group([b for b in blocks if b.F0.shape[0] == n], m) for n in sizes]
+        # where block i lives: (group index, position in the group)
+        self.where = []
+        for i, b in enumerate(blocks):
+            n = b.F0.shape[0]
+            self.where.append((sizes.index(n), sum(1 for x in blocks[:i] if x.F0.shape[0] == n)))
+        self.ntot = float(sum(b.F0.shape[0] for b in blocks))
+
+    def set_f0(self, index: int, f0: Matrix) -> None:
+        gi, pos = self.where[index]
+        self.groups[gi].F0[pos] = f0
+
+    def solve(self, tol: float = 1e-9, max_iter: int = 60, step_fraction: float = 0.95,
+              time_limit_s: float | None = None, init: float = 3.0, warm: WarmPoint | None = None,
+              warm_mu: float = 0.0) -> IpmResult:
+        """Solve from S = Z = init I, v = 0, or from `warm` (an earlier iterate). With warm_mu > 0 the result
+        carries the first iterate with mu <= warm_mu * mu_0, a well-centred start for a nearby problem."""
+        return _solve(self.q, self.groups, self.ntot, tol, max_iter, step_fraction, time_limit_s, init, warm, warm_mu)
+
+
 def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter: int = 60,
               step_fraction: float = 0.95, time_limit_s: float | None = None, init: float = 3.0) -> IpmResult:
     """Solve (P)/(D) to relative gap and residuals <= tol; see the module docstring.
 
     Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed.
     """
+    return LmiProblem(q, blocks).solve(tol, max_iter, step_fraction, time_limit_s, init)
+
+
+def _solve(q: Vector, groups: Sequence[_Group], ntot: float, tol: float, max_iter: int, step_fraction: float,
+           time_limit_s: float | None, init: float, warm: WarmPoint | None = None, warm_mu: float = 0.0) -> IpmResult:
     t_start = time.perf_counter()
     m = q.shape[0]
-    sizes = sorted({b.F0.shape[0] for b in blocks})
-    groups = [_Group([b for b in blocks if b.F0.shape[0] == n], m) for n in sizes]
-    ntot = float(sum(b.F0.shape[0] for b in blocks))
-    v = np.zeros(m)
-    s_mat = [init * g.eye for g in groups]
-    z_mat = [init * g.eye for g in groups]
+    if warm is None:
+        v = np.zeros(m)
+        s_mat = [init * g.eye for g in groups]
+        z_mat = [init * g.eye for g in groups]
+    else:
+        v, s_mat, z_mat = warm.v.copy(), [x.copy() for x in warm.S], [x.copy() for x in warm.Z]
+    mu0 = math.nan
+    captured: WarmPoint | None = None
     f0n = 1.0 + math.sqrt(sum(float(np.sum(g.F0**2)) for g in groups))
     qn = 1.0 + float(np.linalg.norm(q))
     status, n_iter = "max_iter", 0
@@ -175,6 +219,10 @@ def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter
         for g, z in zip(groups, z_mat, strict=True):
             rd -= g.adjoint(z)
         mu = sum(float(np.sum(s * z)) for s, z in zip(s_mat, z_mat, strict=True)) / ntot
+        if n_iter == 1:
+            mu0 = mu
+        if warm_mu > 0 and captured is None and mu <= warm_mu * mu0:
+            captured = WarmPoint(v.copy(), [x.copy() for x in s_mat], [x.copy() for x in z_mat])
         pobj = float(q @ v)
         dobj = -sum(float(np.sum(g.F0 * z)) for g, z in zip(groups, z_mat, strict=True))
         pres = math.sqrt(sum(float(np.sum(r**2)) for r in rp)) / f0n
@@ -222,4 +270,5 @@ def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter
         if not np.all(np.isfinite(v)):
             status = "numerical_error"
             break
-    return IpmResult(v=v, status=status, iterations=n_iter, pobj=pobj, dobj=dobj, pres=pres, dres=dres)
+    return IpmResult(v=v, status=status, iterations=n_iter, pobj=pobj, dobj=dobj, pres=pres, dres=dres,
+                     warm=captured)
