@@ -6,6 +6,8 @@ certificate holds on part of them and the constraints (19)-(20) bind on the rest
 documented values u_max = 60 kN, defl_max = 60 mm. A solve is a success when it returns an SDP gain whose
 (19)-(20) margins (check_constraints, in the paper's variables) are >= -1e-6 and alpha^2 is not below the
 unconstrained optimum; for the reference backends also alpha^2 within 1e-4 of the default backend's.
+States outside every admissible ellipsoid are reported as "certified_infeasible" (phase-1 problem,
+min t s.t. F(v) + t I >= 0, with a dual bound t > 0) and left out of success_rate_feasible.
 Baseline: (17)-(20) exactly as printed, cvxpy + Clarabel, on the same states.
 """
 
@@ -102,8 +104,12 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
         ref_alpha.append(r.alpha2 if good else None)
         iters.append(r.iterations)
         statuses[r.status] = statuses.get(r.status, 0) + 1
+    infeasible = statuses.get("infeasible", 0)  # certified by the phase-1 problem (dual bound of t > 0)
+    feasible = len(binding) - infeasible
     sdp = {DEFAULT_BACKEND: {**summary(lat, ok, len(binding), "ms"),
-                             "iterations_p50": pct([float(i) for i in iters], 50), "statuses": statuses}}
+                             "iterations_p50": pct([float(i) for i in iters], 50), "statuses": statuses,
+                             "certified_infeasible": infeasible,
+                             "success_rate_feasible": ok / feasible if feasible else math.nan}}
     k = min(args.reference_states, len(binding))
     sdp[DEFAULT_BACKEND + "_first_k"] = summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")
     for name in args.backends:
@@ -144,8 +150,9 @@ def cmd_bench_lmi(args: argparse.Namespace) -> int:
     lines = [f"{out['states']} states (seed {out['seed']}), constraints bind on {100 * out['binding_fraction']:.0f} %",
              f"certificate: p50 {c['p50_us']:.1f} us, p99 {c['p99_us']:.1f} us, success {c['success']}/{c['n']}"]
     for name, s in out["sdp"].items():
+        extra = f" ({s['certified_infeasible']} certified infeasible)" if "certified_infeasible" in s else ""
         lines.append(f"sdp {name:14s}: p50 {s['p50_ms']:8.1f} ms, p99 {s['p99_ms']:8.1f} ms, "
-                     f"success {s['success']}/{s['n']}")
+                     f"success {s['success']}/{s['n']}{extra}")
     if "baseline_cvxpy_paper" in out:
         b = out["baseline_cvxpy_paper"]
         lines.append(f"baseline (paper form, cvxpy+Clarabel): p50 {b['p50_ms']:.1f} ms, "

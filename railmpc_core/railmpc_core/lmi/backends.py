@@ -69,6 +69,7 @@ class IpmBackend:
 
         self.problem = LmiProblem(form.q, [LmiBlock(f0, fb) for f0, fb in zip(form.F0_blocks, form.F_blocks,
                                                                                  strict=True)])
+        self._phase1: LmiProblem | None = None
 
     def solve(self, x0: Vector) -> BackendResult:
         f = self.form
@@ -81,8 +82,29 @@ class IpmBackend:
         gap = abs(r.pobj - r.dobj) / (1.0 + abs(r.pobj) + abs(r.dobj))
         if r.pres < 1e-7 and r.dres < 1e-4 and gap < 1e-5:
             return BackendResult(r.v, "inaccurate", r.iterations, f"ipm {r.status}: gap {gap:.1e} dres {r.dres:.1e}")
-        status = "timeout" if r.status == "timeout" else ("infeasible" if r.pres > 1e-3 else "failed")
-        return BackendResult(None, status, r.iterations, f"ipm {r.status}: pres {r.pres:.1e} dres {r.dres:.1e}")
+        detail = f"ipm {r.status}: pres {r.pres:.1e} dres {r.dres:.1e}"
+        if r.status == "timeout":
+            return BackendResult(None, "timeout", r.iterations, detail)
+        verdict, t_opt = self.phase1(x0)
+        return BackendResult(None, verdict, r.iterations, f"{detail}; phase 1: min t = {t_opt:.3g}")
+
+    def phase1(self, x0: Vector) -> tuple[str, float]:
+        """Decide feasibility: min t s.t. F(v) + t I >= 0 (t >= -1 because of the constant identity blocks).
+
+        "infeasible" when the dual bound of t is > 0 (a certificate), "failed" when t < 0 was reached (the
+        problem is strictly feasible, so the main solve failed), else "failed" as well."""
+        if self._phase1 is None:
+            f = self.form
+            blocks = [LmiBlock(f0, np.concatenate([fb, np.eye(fb.shape[1])[None]], axis=0))
+                      for f0, fb in zip(f.F0_blocks, f.F_blocks, strict=True)]
+            q = np.zeros(f.n_var + 1)
+            q[-1] = 1.0
+            self._phase1 = LmiProblem(q, blocks)
+        self._phase1.set_f0(0, self.form.f0_blocks_for(x0)[0])
+        r = self._phase1.solve(tol=1e-7, max_iter=self.max_iter)
+        if r.dres < 1e-6 and r.dobj > 1e-6:
+            return "infeasible", r.dobj
+        return "failed", r.pobj
 
 
 class ClarabelBackend:

@@ -153,4 +153,5 @@ def test_infeasible_state_is_reported_and_the_last_gain_kept(constrained, state_
     s.reset()
     r = s.solve(draw_states(state_cov, 1, seed=8, scale=6.0)[0])
     assert r.path == "last-gain" and r.status == "infeasible", r
+    assert "phase 1" in r.detail  # certified: the dual bound of min t s.t. F(v) + t I >= 0 is > 0
     np.testing.assert_array_equal(r.F, s.rest_gain)
