@@ -133,7 +133,9 @@ def test_sigkill_leaves_a_readable_file_missing_at_most_one_second(tmp_path: Pat
                 last_log = max(last_log, record.log_time)
     assert type(cut.value).__name__ == "EndOfFile"
     assert decoded > 2000
-    assert (killed_at - last_log) / 1e9 <= 1.0, f"lost {(killed_at - last_log) / 1e9:.2f} s of data"
+    lost = (killed_at - last_log) / 1e9
+    print(f"SIGKILL: {decoded} messages readable, the last {lost:.3f} s before the kill lost")
+    assert lost <= 1.0, f"lost {lost:.2f} s of data"
     contents = read_log(rec.path)  # the analyser's reader says what happened
     assert contents.truncated is not None and "not finished" in contents.truncated
 
