@@ -59,3 +59,16 @@ def write_run(path: Path, m: np.ndarray, u: np.ndarray, dt: float, controller: s
             previous = u[k - 1] if k else np.zeros(2)
             w.write(ch_s, joint_state_cdr(stamp, ends, position=m[k, 13:15], effort=previous), log + 1100, log, k + 1)
     return path
+
+
+def write_track(path: Path, w: np.ndarray, dt: float) -> Path:
+    """A log of the track topic alone: w[k] (n, 2) m/s as JointState velocity stamped t_k."""
+    dt_ns = int(round(dt * 1e9))
+    qos = [OfferedQos(history="unknown", depth=0, reliability="reliable")]
+    with McapWriter(path, run_config={"contract_topics": json.dumps(ROLES)}) as writer:
+        ch = writer.add_topic(ROLES["track"], JOINT_STATE, qos)
+        for k in range(w.shape[0]):
+            stamp = k * dt_ns
+            data = joint_state_cdr(stamp, ["leading_wheel", "trailing_wheel"], velocity=w[k])
+            writer.write(ch, data, EPOCH_NS + stamp, EPOCH_NS + stamp, k + 1)
+    return path

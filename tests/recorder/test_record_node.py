@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.records import Message
@@ -202,3 +203,30 @@ def test_replayed_log_recorded_again_gives_the_same_rms(tmp_path: Path, ros_env:
     assert analyse_run(again, 1.0).to_json() == analyse_run(load_run(original), 1.0).to_json()
     log_times = [x.log_time for x in read_log(result.path).messages]
     assert 5.5 < (max(log_times) - min(log_times)) / 1e9 < 7.0  # original timing: 6 s of log take ~6 s
+
+
+def test_lockstep_replay_keeps_the_track_within_the_lookahead(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    from recorder.replay import recorded_track
+    from synthetic import write_track
+
+    n = 300
+    w = np.column_stack([np.arange(n) * 1e-3, -np.arange(n) * 1e-3])
+    log = write_track(tmp_path / "track.mcap", w, 1e-3)
+    stamps, values = recorded_track(log)  # the library form, no ROS
+    np.testing.assert_array_equal(values, w)
+    assert list(stamps) == [k * 1_000_000 for k in range(n)]
+    stepper = subprocess.Popen(
+        [sys.executable, str(HERE / "stepper.py"), str(n)], env=ros_env, stdout=subprocess.PIPE, text=True
+    )
+    replay = subprocess.run(
+        [sys.executable, "-m", "recorder.replay", str(log), "--lockstep", "--lookahead", "8"],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    out, _ = stepper.communicate(timeout=60)
+    assert replay.returncode == 0, replay.stderr
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got["received"] == list(range(n)) and got["values"] == list(w[:, 0])
+    assert got["ahead"] <= 9  # never more than LOOKAHEAD samples past the newest step (+1 before step 0)
