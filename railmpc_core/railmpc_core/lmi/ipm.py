@@ -160,24 +160,49 @@ def _steps(its: Sequence[_Iterate], ds: Sequence[Matrix], dz: Sequence[Matrix], 
     return min(1.0, fraction * ap), min(1.0, fraction * ad)
 
 
+PAD = 2
+
+
+def _pad(b: LmiBlock, n: int) -> LmiBlock:
+    k = n - b.F0.shape[0]
+    if k == 0:
+        return b
+    f0 = np.eye(n)
+    f0[:-k, :-k] = b.F0
+    f = np.zeros((b.F.shape[0], n, n))
+    f[:, :-k, :-k] = b.F
+    return LmiBlock(f0, f)
+
+
 class LmiProblem:
     """(P)/(D) with its blocks grouped by size once; constant terms F0 can be replaced between solves."""
 
     def __init__(self, q: Vector, blocks: Sequence[LmiBlock]) -> None:
         self.q = np.asarray(q, dtype=float)
         m = self.q.shape[0]
+        # Blocks at most PAD smaller than a larger block are padded to its size with a constant 1 on the new
+        # diagonal (the LMI is unchanged), so that fewer, larger stacks go through each numpy call.
         sizes = sorted({b.F0.shape[0] for b in blocks})
-        self.groups = [_Group([b for b in blocks if b.F0.shape[0] == n], m) for n in sizes]
+        target = {n: n for n in sizes}
+        for n in sizes:
+            bigger = [k for k in sizes if n < k <= n + PAD]
+            if bigger:
+                target[n] = max(bigger)
+        padded = [_pad(b, target[b.F0.shape[0]]) for b in blocks]
+        gsizes = sorted(set(target.values()))
+        self.groups = [_Group([b for b in padded if b.F0.shape[0] == n], m) for n in gsizes]
+        self.pad = [target[b.F0.shape[0]] - b.F0.shape[0] for b in blocks]
         # where block i lives: (group index, position in the group)
         self.where = []
-        for i, b in enumerate(blocks):
+        for i, b in enumerate(padded):
             n = b.F0.shape[0]
-            self.where.append((sizes.index(n), sum(1 for x in blocks[:i] if x.F0.shape[0] == n)))
-        self.ntot = float(sum(b.F0.shape[0] for b in blocks))
+            self.where.append((gsizes.index(n), sum(1 for x in padded[:i] if x.F0.shape[0] == n)))
+        self.ntot = float(sum(b.F0.shape[0] for b in padded))
 
     def set_f0(self, index: int, f0: Matrix) -> None:
         gi, pos = self.where[index]
-        self.groups[gi].F0[pos] = f0
+        n = f0.shape[0]
+        self.groups[gi].F0[pos, :n, :n] = f0
 
     def solve(self, tol: float = 1e-9, max_iter: int = 60, step_fraction: float = 0.95,
               time_limit_s: float | None = None, init: float = 3.0, warm: WarmPoint | None = None,
@@ -237,8 +262,10 @@ def _solve(q: Vector, groups: Sequence[_Group], ntot: float, tol: float, max_ite
         try:
             its = []
             for s, z, r in zip(s_mat, z_mat, rp, strict=True):
-                sci = np.linalg.inv(np.linalg.cholesky(s))
-                its.append(_Iterate(np.swapaxes(sci, -1, -2) @ sci, sci, np.linalg.inv(np.linalg.cholesky(z)), z, r))
+                k = s.shape[0]
+                ci = np.linalg.inv(np.linalg.cholesky(np.concatenate([s, z])))
+                sci = ci[:k]
+                its.append(_Iterate(np.swapaxes(sci, -1, -2) @ sci, sci, ci[k:], z, r))
         except np.linalg.LinAlgError:
             status = "numerical_error"
             break
