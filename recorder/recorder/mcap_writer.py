@@ -118,6 +118,35 @@ def qos_yaml(profiles: Sequence[OfferedQos], indent: str = "") -> str:
     return "\n".join(items)
 
 
+def parse_qos_yaml(text: str) -> list[OfferedQos]:
+    """The inverse of `qos_yaml` (any rosbag2 v9 `offered_qos_profiles` text); ValueError if it is not one."""
+    import yaml
+
+    def ns(d: object) -> int:
+        if not isinstance(d, dict):
+            raise ValueError(f"QoS duration {d!r} is not {{sec, nsec}}")
+        return int(d["sec"]) * 1_000_000_000 + int(d["nsec"])
+
+    try:
+        items = yaml.safe_load(text) or []
+        return [
+            OfferedQos(
+                history=str(p["history"]),
+                depth=int(p["depth"]),
+                reliability=str(p["reliability"]),
+                durability=str(p["durability"]),
+                deadline_ns=ns(p["deadline"]),
+                lifespan_ns=ns(p["lifespan"]),
+                liveliness=str(p["liveliness"]),
+                liveliness_lease_duration_ns=ns(p["liveliness_lease_duration"]),
+                avoid_ros_namespace_conventions=bool(p["avoid_ros_namespace_conventions"]),
+            )
+            for p in items
+        ]
+    except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"offered_qos_profiles {text[:60]!r}... is not a rosbag2 QoS list: {exc}") from None
+
+
 @dataclass
 class _Topic:
     name: str
@@ -253,8 +282,18 @@ class McapWriter:
             pass
 
     # -- topics ----------------------------------------------------------------------------------
-    def add_topic(self, topic: str, type_name: str, offered_qos: Sequence[OfferedQos] = (), type_hash: str = "") -> int:
-        """Register a topic (schema once per type, one channel per topic) and return its channel id."""
+    def add_topic(
+        self,
+        topic: str,
+        type_name: str,
+        offered_qos: Sequence[OfferedQos] = (),
+        type_hash: str = "",
+        schema_data: bytes | None = None,
+    ) -> int:
+        """Register a topic (schema once per type, one channel per topic) and return its channel id.
+
+        `schema_data`: the schema text to store (default: built from the installed `.msg` files).
+        """
         if topic in self._topics:
             existing = self._topics[topic]
             if existing.type_name != type_name:
@@ -263,7 +302,7 @@ class McapWriter:
         schema = self._schemas.get(type_name)
         records = b""
         if schema is None:
-            data = self.definitions.full_text(type_name).encode("utf-8")
+            data = schema_data if schema_data is not None else self.definitions.full_text(type_name).encode("utf-8")
             schema = Schema(id=len(self._schemas) + 1, name=type_name, encoding=SCHEMA_ENCODING, data=data)
             records += self._record(schema)
         channel_id = len(self._channels) + 1

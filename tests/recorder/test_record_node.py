@@ -139,6 +139,13 @@ def test_sigkill_leaves_a_readable_file_missing_at_most_one_second(tmp_path: Pat
     assert lost <= 1.0, f"lost {lost:.2f} s of data"
     contents = read_log(rec.path)  # the analyser's reader says what happened
     assert contents.truncated is not None and "not finished" in contents.truncated
+    # Finished by recorder.repair, the readable part opens in rosbags too (which needs a file's end).
+    from recorder.repair import repair
+
+    counts = repair(rec.path, tmp_path / "repaired.mcap")
+    assert sum(counts.values()) == decoded
+    with AnyReader([tmp_path / "repaired.mcap"], default_typestore=get_typestore(Stores.EMPTY)) as reader:
+        assert sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype)) == decoded
 
 
 def test_unwritable_directory_is_a_clear_error_at_start(tmp_path: Path, ros_env: dict[str, str]) -> None:
