@@ -17,6 +17,7 @@ import numpy as np
 
 from railmpc_core.controllers.base import LinearController, Matrix, Vector
 from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.background import BackgroundLmiSolver
 from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX, LmiConfig, LmiMpcSolver, LmiResult
 from railmpc_core.measurement import N_MEASUREMENTS, STATE
 from railmpc_core.params import VehicleParams
@@ -29,11 +30,18 @@ MpcConfig = LmiConfig  # one configuration dataclass for the solver and the cont
 class MpcController:
     """LMI-MPC state feedback u[k] = F(x[k]) x[k], F(x0) = Y Q^-1 from Theorem 3.1 at x0."""
 
-    def __init__(self, p: VehicleParams, config: MpcConfig | None = None, source: str = "mpc") -> None:
+    def __init__(self, p: VehicleParams, config: MpcConfig | None = None, source: str = "mpc",
+                 realtime: bool = False) -> None:
+        """realtime=False: every step solves the LMI before returning (offline simulation: exact, slow when
+        constraints bind). realtime=True: SDPs run in a child process (lmi.background) and step() never
+        waits; the applied gain is the optimum for a state a few samples old. Call close() when done."""
         self.config = (config or MpcConfig()).validated(source)
         model = discrete_model(p)
-        self.solver = LmiMpcSolver(model, self.config, w_variance=white_noise_intensity(p) / p.sample_time,
-                                   source=source)
+        wvar = white_noise_intensity(p) / p.sample_time
+        self.solver = LmiMpcSolver(model, self.config, w_variance=wvar, source=source)
+        self.background: BackgroundLmiSolver | None = None
+        if realtime and self.solver.constrained:
+            self.background = BackgroundLmiSolver(model, self.config, w_variance=wvar)
         self.name = "mpc"
         self.last_result: LmiResult | None = None
         self.path_counts: Counter[str] = Counter()
@@ -56,12 +64,24 @@ class MpcController:
 
     def step(self, m: Vector) -> Vector:
         x = np.asarray(m, dtype=float)[STATE]
+        if self.background is not None:
+            g = self.background.gain(x)
+            self.path_counts[g.path] += 1
+            self.status_counts[g.status] += 1
+            ub: Vector = g.F @ x
+            return ub
         result = self.solver.solve(x)
         self.last_result = result
         self.path_counts[result.path] += 1
         self.status_counts[result.status] += 1
         u: Vector = result.F @ x
         return u
+
+    def close(self) -> None:
+        """Stop the background solver process (realtime=True); harmless otherwise."""
+        if self.background is not None:
+            self.background.close()
+            self.background = None
 
     def linear_form(self) -> LinearController | None:
         """The unconstrained limit u = F_inf x (exactly this controller when no constraint is set)."""
@@ -118,13 +138,13 @@ def add_mpc_options(parser: argparse.ArgumentParser) -> None:
 
 
 def mpc_from_args(p: VehicleParams, args: argparse.Namespace | None = None, config: MpcConfig | None = None,
-                  source: str = "--controller mpc") -> MpcController:
+                  source: str = "--controller mpc", realtime: bool = False) -> MpcController:
     """The factory's entry: an MpcController for vehicle p from CLI args (add_mpc_options) and/or a config."""
     cfg = config or MpcConfig()
     if args is not None:
         cfg = mpc_config_from_args(args, cfg)
     try:
-        return MpcController(p, cfg, source=source)
+        return MpcController(p, cfg, source=source, realtime=realtime)
     except np.linalg.LinAlgError as exc:
         raise ConfigError(f"{source}: the LMI-MPC could not be built ({exc})") from exc
 
