@@ -234,7 +234,7 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
     for _, msg in decode_messages(contents, actuator_topic):
         commands.setdefault(_stamp_ns(msg), np.asarray(msg.effort, dtype=float))
     applied: dict[int, Vector] = {}
-    if "suspension" in roles:
+    if "suspension" in roles and any(int(s) not in commands for s in stamps):  # decoded only when needed
         for _, msg in decode_messages(contents, roles["suspension"]):
             applied.setdefault(_stamp_ns(msg), np.asarray(msg.effort, dtype=float))
     forces = np.empty((stamps.size, 2))

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -50,6 +51,7 @@ POLL_PERIOD = 0.1  # s: chunk age check and publisher matching
 DRAIN_PERIOD = 0.002  # s between two takes of the queued messages
 DRAIN_QUIET = 0.2  # s without messages that ends the drain after a stop request
 DRAIN_MAX = 2.0  # s: longest drain
+MIN_FREE_BYTES = 16 * 2**20  # a recording does not start on a (nearly) full file system
 
 
 def emit_event(event: str, **data: Any) -> None:
@@ -78,6 +80,16 @@ def resolve_output(output: str) -> Path:
     if not os.access(directory, os.W_OK | os.X_OK):
         raise RecordingError(f"--output {output!r}: directory {str(directory)!r} is not writable")
     return path
+
+
+def check_free_space(path: Path) -> None:
+    """RecordingError when the file system of `path` is (nearly) full: better no recording than a cut one."""
+    free = shutil.disk_usage(path.parent).free
+    if free < MIN_FREE_BYTES:
+        raise RecordingError(
+            f"only {free / 2**20:.1f} MiB free for {str(path)!r} "
+            f"(a 1 kHz run of the graph writes ~1.4 MiB/s; at least {MIN_FREE_BYTES / 2**20:.0f} MiB needed)"
+        )
 
 
 def _qos_from_endpoint(profile: Any) -> OfferedQos:
@@ -291,6 +303,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_config["contract_topics"] = json.dumps(roles, sort_keys=True)
         path = resolve_output(args.output)
         writer = McapWriter(path, run_config=run_config, chunk_size=args.chunk_size, max_chunk_age=args.max_chunk_age)
+        try:
+            check_free_space(path)
+        except RecordingError:
+            writer.abort()
+            path.unlink()  # the file this process just created, holding only its header
+            raise
     except (ValueError, RecordingError) as exc:
         sys.stderr.write(f"record: error: {exc}\n")
         return USAGE_ERROR

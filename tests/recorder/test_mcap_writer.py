@@ -200,3 +200,14 @@ except RecordingError as exc:
     positions = [TYPESTORE.deserialize_cdr(m.data, "sensor_msgs/msg/JointState").position[0] for m in contents.messages]
     assert len(positions) > 1000 and positions == [float(k) for k in range(len(positions))]
     assert contents.truncated is not None and "not finished" in contents.truncated
+
+
+def test_a_nearly_full_file_system_is_refused_at_start(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import shutil
+
+    from recorder import record_node
+
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(record_node.shutil, "disk_usage", lambda _: usage._replace(free=3 * 2**20))
+    with pytest.raises(RecordingError, match=r"only 3.0 MiB free for '.*run.mcap'"):
+        record_node.check_free_space(tmp_path / "run.mcap")
