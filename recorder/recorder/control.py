@@ -138,15 +138,19 @@ def start_recorder(
     run_config: Mapping[str, Any] | None = None,
     extra_args: Sequence[str] = (),
     python: str = sys.executable,
+    executable: str | Path | None = None,
     ready_timeout: float = 15.0,
 ) -> RecorderProcess:
     """Start a recorder writing to `output` (a directory, or a `.mcap` path) and wait until it is ready.
 
     `topics`: `--topic` specs 'NAME:pkg/msg/Type[:best_effort]'; default: the railmpc topic contract.
     `run_config`: stored as JSON in the file's `railmpc` metadata record (controller, parameters, seed...).
+    `executable`: the built `record` (e.g. ros2_ws/install/recorder/lib/recorder/record, what `ros2 run`
+    resolves); default: `python -m recorder.record_node` with `python`.
     Raises RecorderFailed with the recorder's own error (e.g. an unwritable directory) if it cannot start.
     """
-    cmd = [python, "-m", "recorder.record_node", "--output", str(output)]
+    launcher = [str(executable)] if executable is not None else [python, "-m", "recorder.record_node"]
+    cmd = [*launcher, "--output", str(output)]
     cmd += [f"--topic={t}" for t in topics or ()]
     if run_config is not None:
         handle = tempfile.NamedTemporaryFile("w", suffix=".json", prefix="railmpc-run-config-", delete=False)

@@ -14,11 +14,14 @@ from recorder.control import start_recorder
 
 REPO = Path(__file__).resolve().parents[2]
 SIM_EXE = REPO / "ros2_ws/install/sim_node/lib/sim_node/sim"
+RECORD_EXE = REPO / "ros2_ws/install/recorder/lib/recorder/record"
 
 
-@pytest.mark.skipif(not SIM_EXE.exists(), reason="ros2_ws is not built (make setup)")
+@pytest.mark.skipif(not (SIM_EXE.exists() and RECORD_EXE.exists()), reason="ros2_ws is not built (make setup)")
 def test_lockstep_up_run_is_recorded_to_the_bit(tmp_path: Path, ros_env: dict[str, str]) -> None:
-    rec = start_recorder(tmp_path / "rec", env=ros_env, run_config={"controller": "skyhook", "seed": 3})
+    rec = start_recorder(  # the colcon-built executable, as `ros2 run recorder record` starts it
+        tmp_path / "rec", env=ros_env, run_config={"controller": "skyhook", "seed": 3}, executable=RECORD_EXE
+    )
     run_dir = tmp_path / "up"
     up = subprocess.run(
         [sys.executable, "-m", "railmpc_core.cli.main", "up", "--controller", "skyhook", "--duration", "2",
@@ -34,6 +37,7 @@ def test_lockstep_up_run_is_recorded_to_the_bit(tmp_path: Path, ros_env: dict[st
     sim = np.load(run_dir / "sim_run.npz")
     run = load_run(result.path)
     k0, n = run.first_step, run.time.size
+    print(f"railmpc up + recorder: first recorded sample k = {k0}, {n} samples recorded of {summary['steps']}")
     # Every sample from the first one the recorder received on is there, equal to what the sim computed.
     assert run.missing_samples == k0 and k0 + n == summary["steps"] == 2000
     np.testing.assert_array_equal(run.measurements, sim["measurements"][k0 : k0 + n])
