@@ -152,10 +152,12 @@ def start_recorder(
     launcher = [str(executable)] if executable is not None else [python, "-m", "recorder.record_node"]
     cmd = [*launcher, "--output", str(output)]
     cmd += [f"--topic={t}" for t in topics or ()]
+    config_file: Path | None = None
     if run_config is not None:
         handle = tempfile.NamedTemporaryFile("w", suffix=".json", prefix="railmpc-run-config-", delete=False)
         with handle:
             json.dump(dict(run_config), handle, default=str)
+        config_file = Path(handle.name)
         cmd += ["--run-config", handle.name]
     cmd += list(extra_args)
     process = subprocess.Popen(
@@ -166,6 +168,20 @@ def start_recorder(
     reader = threading.Thread(target=_pump, args=(process.stdout, events), daemon=True)
     reader.start()
     threading.Thread(target=_pump, args=(process.stderr, stderr), daemon=True).start()
+    try:
+        return _wait_ready(process, events, stderr, reader, ready_timeout)
+    finally:
+        if config_file is not None:  # read by the recorder before it reports ready (or it failed)
+            config_file.unlink(missing_ok=True)
+
+
+def _wait_ready(
+    process: subprocess.Popen[str],
+    events: queue.Queue[dict[str, Any]],
+    stderr: list[str],
+    reader: threading.Thread,
+    ready_timeout: float,
+) -> RecorderProcess:
     deadline = time.monotonic() + ready_timeout
     while True:
         try:
