@@ -29,7 +29,7 @@ from railmpc_msgs_py.convert import (
     encode_diagnostics,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import run_node
+from railmpc_msgs_py.runtime import run_node, set_realtime_priority
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -64,6 +64,7 @@ PARAMS = (
         low=0.001,
         high=1.0,
     ),
+    ParamSpec("realtime_priority", 0, "SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99),
     ParamSpec(
         "debug_stall_at_step", -1, "testing: hang the control loop at this step (-1: never)", True, -1, 2**31 - 1
     ),
@@ -105,6 +106,8 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.safety.start()
+        if p["realtime_priority"] > 0:
+            set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
         self.get_logger().info(f"controller '{self.controller.name}', driver '{p['driver']}', mode {p['mode']}")
 
     def on_param(self, name: str, value: Any) -> None:

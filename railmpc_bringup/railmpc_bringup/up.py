@@ -78,6 +78,9 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
         "sim": {"mode": args.mode, "output_dir": str(run_dir)},
         "controller": {"controller": args.controller, "mode": args.mode, "driver": args.driver},
     }
+    if args.mode == "realtime":
+        for name in ("sim", "controller", "track"):
+            per_node[name]["realtime_priority"] = args.realtime_priority
     values = {**common, **per_node[node]}
     if node == "track":
         values.pop("mode", None)
@@ -214,10 +217,13 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
                 cwd=run_dir,
             )
         timeout = args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration
-        try:
-            procs["sim"].wait(timeout)
-        except subprocess.TimeoutExpired:
-            pass
+        deadline = time.monotonic() + timeout
+        while procs["sim"].poll() is None and time.monotonic() < deadline:
+            dead = [n for n, p in procs.items() if n != "sim" and p.poll() is not None]
+            if dead:  # a node died before the run ended: no point waiting for the sim
+                print(f"railmpc up: {', '.join(dead)} exited early; see {run_dir}", file=sys.stderr)
+                break
+            time.sleep(0.05)
         t_done = time.monotonic()
         others = [n for n in procs if n != "sim" and procs[n].poll() is None]
         listener.wait_fresh(others, t_done, timeout=1.5)
@@ -280,6 +286,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("LOCALHOST", "SUBNET"),
         default="LOCALHOST",
         help="ROS_AUTOMATIC_DISCOVERY_RANGE (default: LOCALHOST; SUBNET is the opt-in to other hosts)",
+    )
+    parser.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="P",
+        help="realtime mode: SCHED_FIFO priority 1-99 of the node processes (default: 0, normal scheduling)",
     )
     parser.add_argument("--run-dir", metavar="DIR", help="where logs and the sim's results go (default: a temp dir)")
     parser.add_argument("--workspace", metavar="DIR", help="colcon workspace (default: this tree's ros2_ws)")

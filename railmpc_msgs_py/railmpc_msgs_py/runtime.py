@@ -8,9 +8,11 @@ itself (the sim at the end of a run) calls `request_stop()`.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -25,6 +27,22 @@ _stop = threading.Event()
 def request_stop() -> None:
     """Ask `run_node` to return (from any thread)."""
     _stop.set()
+
+
+def stop_requested() -> bool:
+    return _stop.is_set()
+
+
+def set_realtime_priority(priority: int, logger: Any = None) -> bool:
+    """SCHED_FIFO at `priority` for every thread of this process (the DDS threads too); False if refused."""
+    try:
+        for tid in os.listdir("/proc/self/task"):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        if logger is not None:
+            logger.warning(f"realtime_priority {priority}: not allowed here ({exc}); normal scheduling")
+        return False
+    return True
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
@@ -45,8 +63,12 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             return CONFIG_EXIT
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not _stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+        run = getattr(node, "run", None)
+        if callable(run):
+            run(executor)
+        else:
+            while rclpy.ok() and not _stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0

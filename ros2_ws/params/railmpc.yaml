@@ -1,10 +1,10 @@
 # railmpc node parameters (ros__parameters), read by every way of starting the graph:
 #   ros2 run <pkg> <exe> --ros-args --params-file ros2_ws/params/railmpc.yaml   (ROS 2 install)
 #   ros2 launch ros2_ws/launch/railmpc.launch.py                              (ROS 2 install)
-#   railmpc up ...                                                            (this machine; it overrides
-#                                                                              mode/duration/seed/... per run)
-# Values equal the defaults declared in the nodes (tests/railmpc_bringup checks it). SI units.
-# read-only = fixed at start; the others may be changed at run time within their ranges (ros2 param set).
+#   railmpc up ...                  (this machine; it overrides mode/duration/seed/controller/... per run)
+# Generated from the nodes' declarations by `python -m railmpc_bringup.params_yaml`; a test checks that
+# they match. SI units. read-only = fixed at start; the others may be changed at run time within their
+# ranges (ros2 param set); a change out of range is refused with a reason and the old value kept.
 
 track:
   ros__parameters:
@@ -13,16 +13,18 @@ track:
     duration: 2.0  # run length, s [0.001, 100000.0]. read-only.
     seed: 1  # random track seed (numpy PCG64) [0, 2147483647]. read-only.
     lookahead: 8  # samples published ahead of the sim's step [1, 8]. read-only.
+    realtime_priority: 0  # SCHED_FIFO priority of the process (0: normal scheduling) [0, 99]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
 
 sim:
   ros__parameters:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
-    mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock) (lockstep | realtime). read-only.
+    mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock). read-only.
     duration: 2.0  # run length, s [0.001, 100000.0]. read-only.
     command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
     lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s [0.1, 3600.0].
     start_timeout: 30.0  # realtime: wait this long for the graph to connect, s [1.0, 600.0]. read-only.
+    realtime_priority: 0  # realtime: SCHED_FIFO priority of the process (0: normal scheduling) [0, 99]. read-only.
     publish_suspension: true  # publish /railmpc/vehicle/suspension every step. read-only.
     output_dir: ""  # write sim_run.npz and sim_summary.json here at the end (empty: none). read-only.
     exit_when_done: true  # exit after the last step. read-only.
@@ -31,13 +33,19 @@ sim:
 controller:
   ros__parameters:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
-    controller: "skyhook"  # controller: passive | skyhook | mpc (passive | skyhook | mpc). read-only.
-    mode: "lockstep"  # lockstep or realtime (the MPC solves out of process in realtime) (lockstep | realtime). read-only.
+    controller: "skyhook"  # controller: passive | skyhook | mpc. read-only.
+    mode: "lockstep"  # lockstep or realtime (the MPC solves out of process in realtime). read-only.
     skyhook_gain: 80000.0  # skyhook damping per end, N s/m [0.0, 10000000.0]. read-only.
     skyhook_corner_hz: 0.1  # practical skyhook corner, Hz (0: ideal) [0.0, 100.0]. read-only.
     driver: "topic"  # actuator driver (entry point in railmpc.actuator_drivers). read-only.
     max_force: 50000.0  # force clamp per actuator, N [1.0, 1000000.0].
     max_slew_rate: 20000000.0  # force slew-rate limit, N/s [1.0, 1000000000000.0].
     watchdog_timeout: 0.01  # zero force after this long without a command, s [0.001, 1.0].
+    realtime_priority: 0  # SCHED_FIFO priority of the process (0: normal scheduling) [0, 99]. read-only.
     debug_stall_at_step: -1  # testing: hang the control loop at this step (-1: never) [-1, 2147483647]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
+    can_interface: "virtual"  # python-can interface (socketcan, virtual, pcan, ...). read-only.
+    can_channel: "railmpc"  # CAN channel (e.g. can0). read-only.
+    can_bitrate: 500000  # CAN bit rate, bit/s [10000, 8000000]. read-only.
+    can_base_id: 512  # command frame ID (status = +1), 11-bit [0, 2046]. read-only.
+    can_status_timeout: 0.05  # fault when no status frame for this long, s [0.001, 10.0].

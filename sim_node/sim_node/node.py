@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import rclpy
 from railmpc_core.measurement import DEFLECTIONS, N_MEASUREMENTS
 from railmpc_core.params import load_params
 from railmpc_core.plant import Plant
@@ -53,7 +54,8 @@ from railmpc_msgs_py.convert import (
     encode_vehicle,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import request_stop, run_node
+from railmpc_msgs_py.runtime import request_stop, run_node, set_realtime_priority, stop_requested
+from rclpy.executors import Executor
 from rclpy.node import Node
 
 from railmpc_msgs_py import contract as c
@@ -78,6 +80,9 @@ PARAMS = (
         high=3600.0,
     ),
     ParamSpec("start_timeout", 30.0, "realtime: wait this long for the graph to connect, s", True, 1.0, 600.0),
+    ParamSpec(
+        "realtime_priority", 0, "realtime: SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99
+    ),
     ParamSpec("publish_suspension", True, "publish /railmpc/vehicle/suspension every step", read_only=True),
     ParamSpec("output_dir", "", "write sim_run.npz and sim_summary.json here at the end (empty: none)", True),
     ParamSpec("exit_when_done", True, "exit after the last step", read_only=True),
@@ -119,6 +124,7 @@ class SimNode(Node):
                 "safety_zeros",
                 "resends",
                 "late_track",
+                "stale_track",
                 "sim_overruns",
             ),
             0,
@@ -156,9 +162,9 @@ class SimNode(Node):
             self.create_timer(c.RESEND_PERIOD / 2, self.on_lockstep_timer)
             self.publish_step()
         else:
-            sys.setswitchinterval(0.0005)
-            self.thread = threading.Thread(target=self.realtime_loop, name="sim-1kHz", daemon=True)
-            self.thread.start()
+            sys.setswitchinterval(0.0002)  # the 1 kHz thread gets the GIL back promptly
+            if p["realtime_priority"] > 0:
+                set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
 
     # ---- parameters --------------------------------------------------------------------------
     def on_param(self, name: str, value: Any) -> None:
@@ -172,15 +178,15 @@ class SimNode(Node):
         try:
             sample = decode_track(msg)
             j = self.clock.step(sample.stamp_ns, c.TRACK_TOPIC)
-            if j < self.k:
-                raise MessageError(
-                    c.TRACK_TOPIC, "stale", f"track sample stamped {sample.stamp_ns} ns arrived after step {j} was done"
-                )
         except MessageError as err:
             self.rejections.note(err)
             return
-        if j < self.n:
-            self.track_buf[j] = sample.velocity
+        with self.lock:
+            if j < self.k:  # a re-sent sample (lock-step) or a late one (real time): not used, counted
+                self.counters["stale_track"] += 1
+                return
+            if j < self.n:
+                self.track_buf[j] = sample.velocity
         if self.mode == "lockstep":
             self.advance_lockstep()
 
@@ -266,10 +272,30 @@ class SimNode(Node):
             self.counters["resends"] += 1
             self.publish_step(resend=True)
 
+    def run(self, executor: Executor) -> None:
+        """The process's loop (called by run_node). lockstep: spin (it is event driven). realtime: the
+        1 kHz loop runs in a thread of its own sleeping to each deadline, while this thread spins the
+        executor (one persistent wait, so a command is taken as soon as it arrives)."""
+        if self.mode == "realtime":
+            threading.Thread(target=self.realtime_main, name="sim-1kHz", daemon=True).start()
+        while rclpy.ok() and not stop_requested():
+            executor.spin_once(timeout_sec=0.1)
+        if self.mode == "realtime":  # let the last /diagnostics out
+            linger = time.monotonic() + 0.3
+            while rclpy.ok() and time.monotonic() < linger:
+                executor.spin_once(timeout_sec=0.05)
+
+    def realtime_main(self) -> None:
+        try:
+            if self.wait_for_graph():
+                self.realtime_loop()
+        finally:
+            self.finish()
+
     def wait_for_graph(self) -> bool:
         """realtime: wait until controller and track are connected and w[0] is here."""
         deadline = time.monotonic() + self.p["start_timeout"]
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and rclpy.ok() and not stop_requested():
             connected = (
                 self.pub_vehicle.get_subscription_count() > 0
                 and self.sub_cmd.get_publisher_count() > 0
@@ -284,9 +310,6 @@ class SimNode(Node):
         return False
 
     def realtime_loop(self) -> None:
-        if not self.wait_for_graph():
-            self.finish()
-            return
         dt = self.dt
         w_hold = ZERO.copy()
         t0 = time.monotonic()
@@ -298,9 +321,12 @@ class SimNode(Node):
                 time.sleep(deadline - now)
             elif now > deadline + dt:
                 self.counters["sim_overruns"] += 1
+            if stop_requested() or not rclpy.ok():
+                return
             now = time.monotonic()
             with self.lock:
                 newest = self.newest
+                w = self.track_buf.pop(k - 1, None)
             j = k - 1  # the sample being completed: apply the command answering m[k-1]
             if newest is None or now - newest[2] > self.command_timeout:
                 u = ZERO
@@ -311,15 +337,14 @@ class SimNode(Node):
                 u = newest[1]
                 if newest[0] < j:
                     self.counters["late_commands"] += 1
-            w = self.track_buf.pop(j, None)
             if w is None:
                 self.counters["late_track"] += 1
                 w = w_hold
             w_hold = w
-            self.apply(u, w)
+            with self.lock:
+                self.apply(u, w)
             if self.k < self.n:
                 self.publish_step()
-        self.finish()
 
     # ---- end of run ----------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
@@ -366,8 +391,10 @@ class SimNode(Node):
             tmp.replace(path / "sim_summary.json")
         self.publish_diagnostics()
         self.get_logger().info(f"done: {summary['steps']} steps, {summary['steps_per_s']:.0f} steps/s")
-        if self.p["exit_when_done"]:  # after a moment, so that the last /diagnostics gets out
+        if self.p["exit_when_done"] and self.mode == "lockstep":  # after a moment: let /diagnostics out
             self.create_timer(0.3, request_stop)
+        elif self.p["exit_when_done"]:
+            request_stop()  # run() lingers 0.3 s
 
     def publish_diagnostics(self) -> None:
         values: dict[str, object] = {"step": self.k, "steps": self.n, "finished": self.finished, **self.counters}

@@ -58,19 +58,18 @@ def test_ament_index_finds_the_packages() -> None:
 
 
 def test_parameter_file_matches_the_declared_parameters() -> None:
-    from controller_node.node import PARAMS as CONTROLLER
-    from sim_node.node import PARAMS as SIM
-    from track_node.node import PARAMS as TRACK
+    from railmpc_bringup.params_yaml import node_specs, render
 
     data = yaml.safe_load(PARAMS_YAML.read_text())
-    for node, specs in (("track", TRACK), ("sim", SIM), ("controller", CONTROLLER)):
+    for node, specs in node_specs():
         shipped = data[node]["ros__parameters"]
         declared = {s.name: s.default for s in specs}
-        assert set(shipped) <= set(declared), f"{node}: unknown parameters {set(shipped) - set(declared)}"
+        assert set(shipped) == set(declared), f"{node}: {set(shipped) ^ set(declared)}"
         for name, value in shipped.items():
             assert value == declared[name] and type(value) is type(declared[name]), (node, name, value)
             spec = next(s for s in specs if s.name == name)
             assert spec.description and spec.check(value, "test") is None
+    assert PARAMS_YAML.read_text() == render(), "regenerate: python -m railmpc_bringup.params_yaml"
 
 
 def test_drivers_are_registered_entry_points() -> None:

@@ -23,7 +23,7 @@ from railmpc_msgs_py.convert import (
     encode_track,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import run_node
+from railmpc_msgs_py.runtime import run_node, set_realtime_priority
 from rclpy.node import Node
 
 from railmpc_msgs_py import contract as c
@@ -37,6 +37,7 @@ PARAMS = (
     ParamSpec(
         "lookahead", c.LOOKAHEAD, "samples published ahead of the sim's step", read_only=True, low=1, high=c.LOOKAHEAD
     ),
+    ParamSpec("realtime_priority", 0, "SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99),
     ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
 )
 
@@ -63,6 +64,8 @@ class TrackNode(Node):
         )
         self.diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
+        if p["realtime_priority"] > 0:
+            set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
         self.get_logger().info(f"{self.track.description}: {len(self.w)} samples at {vehicle.sample_time:g} s")
 
     def on_step(self, msg: c.Header) -> None:

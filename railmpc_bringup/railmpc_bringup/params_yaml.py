@@ -1,0 +1,63 @@
+"""Write ros2_ws/params/railmpc.yaml from the parameters the nodes declare (one source of truth).
+
+python -m railmpc_bringup.params_yaml [OUT]      # default: this tree's ros2_ws/params/railmpc.yaml
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from railmpc_msgs_py.params import ParamSpec, Value
+
+HEADER = """\
+# railmpc node parameters (ros__parameters), read by every way of starting the graph:
+#   ros2 run <pkg> <exe> --ros-args --params-file ros2_ws/params/railmpc.yaml   (ROS 2 install)
+#   ros2 launch ros2_ws/launch/railmpc.launch.py                              (ROS 2 install)
+#   railmpc up ...                  (this machine; it overrides mode/duration/seed/controller/... per run)
+# Generated from the nodes' declarations by `python -m railmpc_bringup.params_yaml`; a test checks that
+# they match. SI units. read-only = fixed at start; the others may be changed at run time within their
+# ranges (ros2 param set); a change out of range is refused with a reason and the old value kept.
+"""
+
+
+def node_specs() -> list[tuple[str, Sequence[ParamSpec]]]:
+    from controller_node.drivers.can import PARAMS as CAN
+    from controller_node.node import PARAMS as CONTROLLER
+    from sim_node.node import PARAMS as SIM
+    from track_node.node import PARAMS as TRACK
+
+    return [("track", TRACK), ("sim", SIM), ("controller", tuple(CONTROLLER) + tuple(CAN))]
+
+
+def _fmt(v: Value) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    return repr(v)
+
+
+def render() -> str:
+    lines = [HEADER]
+    for node, specs in node_specs():
+        lines += [f"{node}:", "  ros__parameters:"]
+        for s in specs:
+            rng = f" [{s.low}, {s.high}]" if s.low is not None else ""
+            ro = " read-only." if s.read_only else ""
+            lines.append(f"    {s.name}: {_fmt(s.default)}  # {s.description}{rng}.{ro}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    out = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "ros2_ws" / "params" / "railmpc.yaml"
+    out.write_text(render())
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,49 @@
+"""The sim in real time (1 kHz wall clock) and its actuator-side command timeout."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+from railmpc_msgs_py.convert import decode_suspension
+
+from railmpc_msgs_py import contract as c
+from tests.railmpc_bringup.graph import Graph, Probe, load_sim_run, next_domain, railmpc_up, wait_for
+
+
+def test_realtime_run(tmp_path: Path) -> None:
+    out = railmpc_up(
+        "--controller", "skyhook", "--mode", "realtime", "--duration", "2", domain=next_domain(), run_dir=tmp_path
+    )
+    sim = out["sim"]
+    assert out["steps"] == 2000 and sim["mode"] == "realtime"
+    assert 900 < out["steps_per_s"] < 1100, "the real-time sim runs at 1 kHz"
+    # Timing targets are the benchmark's business (bench/bench_graph.py); here: the loop works and measures.
+    assert sim["late_share"] < 0.5, f"late share {sim['late_share']:.3%}"
+    assert 0.0 < sim["latency_ms"]["p50"] < 2.0
+    assert out["rms"]["force_kN"]["leading"] > 0.5, "the skyhook forces were applied"
+    assert out["diagnostics"]["controller"]["rejected_total"] == 0
+
+
+def test_sigkill_of_the_controller_zeroes_the_force_within_20_ms(tmp_path: Path) -> None:
+    domain = next_domain()
+    with Graph(domain, tmp_path) as graph, Probe(domain) as probe:
+        suspension = probe.record(c.SUSPENSION_TOPIC, c.JointState, c.CONTROL_QOS, decode_suspension)
+        graph.start("controller", controller="skyhook", mode="realtime")
+        graph.start("track", duration=6.0)
+        graph.start("sim", mode="realtime", duration=6.0, output_dir=str(tmp_path), command_timeout=0.01)
+        wait_for(lambda: len(suspension) > 1500, 30.0, "1.5 s of the real-time run")
+        assert np.abs(suspension[-1][1].force).max() > 0.0, "skyhook force applied before the kill"
+        t_kill = time.monotonic()
+        os.kill(graph.procs["controller"].pid, signal.SIGKILL)
+        wait_for(lambda: suspension[-1][0] > t_kill + 0.1, 5.0, "the sim running on after the kill")
+        after = [(t, s) for t, s in suspension if t > t_kill]
+        first_zero = next(t for t, s in after if not s.force.any())
+        assert first_zero - t_kill <= 0.020, f"force still applied {1e3 * (first_zero - t_kill):.1f} ms after SIGKILL"
+        assert all(not s.force.any() for t, s in after if t > first_zero), "force came back without a controller"
+        graph.wait("sim", 20.0)
+    run = load_sim_run(tmp_path)
+    assert run["forces"][-1000:].any(axis=1).sum() == 0
