@@ -90,6 +90,19 @@ def declare(
             if p.name in by_name and on_change is not None:
                 on_change(p.name, p.value)
 
+    def pre(params: list[Parameter]) -> list[Parameter]:
+        """Log every refused change (rclpy refuses read-only and out-of-range ones before `callback`)."""
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is None:
+                continue
+            reason = "read-only" if spec.read_only else spec.check(p.value, f"node '{node.get_name()}'")
+            if reason is not None:
+                old = node.get_parameter(p.name).value
+                node.get_logger().warning(f"refused run-time change {p.name} = {p.value!r} ({reason}); keeping {old!r}")
+        return params
+
+    node.add_pre_set_parameters_callback(pre)
     node.add_on_set_parameters_callback(callback)
     node.add_post_set_parameters_callback(post)
     return values

@@ -1,0 +1,155 @@
+"""The controller node as a process: watchdog on a stalled loop, e-stop, refused parameter changes."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from railmpc_msgs_py.convert import decode_actuator, encode_estop, encode_vehicle
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from std_srvs.srv import Trigger
+
+from railmpc_msgs_py import contract as c
+from tests.railmpc_bringup.graph import Graph, Probe, next_domain, wait_for
+
+
+def call(probe: Probe, srv_type: type, name: str, request: object, timeout: float = 10.0) -> object:
+    client = probe.node.create_client(srv_type, name)
+    assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+    future = client.call_async(request)
+    wait_for(future.done, timeout, f"answer of {name}")
+    return future.result()
+
+
+def measurement(k: int) -> object:
+    m = np.zeros(15)
+    m[0] = 0.01  # body vertical velocity: the ideal skyhook commands -c * 0.01 at both ends
+    return encode_vehicle(k * 1_000_000, m)
+
+
+def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> None:
+    domain = next_domain()
+    with Graph(domain, tmp_path) as graph, Probe(domain) as probe:
+        commands = probe.record(c.ACTUATOR_TOPIC, c.JointState, c.CONTROL_QOS, decode_actuator)
+        pub = probe.publisher(c.VEHICLE_TOPIC, c.JointState, c.CONTROL_QOS)
+        graph.start(
+            "controller",
+            controller="skyhook",
+            skyhook_corner_hz=0.0,
+            mode="realtime",
+            debug_stall_at_step=200,
+            watchdog_timeout=0.01,
+        )
+        wait_for(
+            lambda: pub.get_subscription_count() > 0 and probe.node.count_publishers(c.ACTUATOR_TOPIC) > 0,
+            20.0,
+            "the controller",
+        )
+        time.sleep(0.5)
+        for k in range(400):  # a 1 kHz sensor stream; the loop hangs at its 200th measurement
+            pub.publish(measurement(k))
+            time.sleep(0.001)
+        time.sleep(0.1)
+    fresh = [(t, cmd) for t, cmd in commands if not cmd.safety]
+    zeros = [(t, cmd) for t, cmd in commands if cmd.safety]
+    assert fresh and np.allclose(fresh[-1][1].forces, -800.0), "ideal skyhook: -80 kN s/m * 0.01 m/s"
+    assert len(zeros) == 1, f"one safety zero expected, got {len(zeros)}"
+    gap = zeros[0][0] - fresh[-1][0]
+    assert 0.0 < gap <= 0.010 + 0.004, f"zero force {1e3 * gap:.1f} ms after the last command (watchdog 10 ms)"
+    assert not zeros[0][1].forces.any() and zeros[0][1].stamp_ns == fresh[-1][1].stamp_ns
+    assert "hangs at step 200" in graph.log("controller")
+
+
+def test_estop_latches_zero_until_reset_and_parameter_changes_are_checked(tmp_path: Path) -> None:
+    domain = next_domain()
+    with Graph(domain, tmp_path) as graph, Probe(domain) as probe:
+        commands = probe.record(c.ACTUATOR_TOPIC, c.JointState, c.CONTROL_QOS, decode_actuator)
+        pub = probe.publisher(c.VEHICLE_TOPIC, c.JointState, c.CONTROL_QOS)
+        estop = probe.publisher(c.ESTOP_TOPIC, c.Bool, c.ESTOP_QOS)
+        graph.start("controller", controller="skyhook", skyhook_corner_hz=0.0, watchdog_timeout=1.0)
+        wait_for(
+            lambda: pub.get_subscription_count() > 0 and probe.node.count_publishers(c.ACTUATOR_TOPIC) > 0,
+            20.0,
+            "the controller",
+        )
+        time.sleep(0.5)
+        k = 0
+
+        def send(n: int) -> None:
+            nonlocal k
+            for _ in range(n):
+                pub.publish(measurement(k))
+                k += 1
+                time.sleep(0.002)
+
+        send(20)
+        wait_for(lambda: len(commands) >= 15, 5.0, "commands")
+        assert np.allclose(commands[-1][1].forces, -800.0)
+
+        # Refused run-time changes: out of range, not finite, read-only. The node keeps its values.
+        def value(name: str, v: float | str) -> Parameter:
+            if isinstance(v, str):
+                return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v))
+            return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v))
+
+        for param, reason in (
+            (value("max_force", -5.0), "out of range"),
+            (value("max_force", float("nan")), "out of range"),
+            (value("watchdog_timeout", 5.0), "out of range"),
+            (value("controller", "passive"), "read-only"),
+        ):
+            result = call(probe, SetParameters, "/controller/set_parameters", SetParameters.Request(parameters=[param]))
+            assert not result.results[0].successful, param
+            assert reason in result.results[0].reason, result.results[0].reason
+        got = call(
+            probe,
+            GetParameters,
+            "/controller/get_parameters",
+            GetParameters.Request(names=["max_force", "watchdog_timeout", "controller"]),
+        )
+        assert [got.values[0].double_value, got.values[1].double_value, got.values[2].string_value] == [
+            50e3,
+            1.0,
+            "skyhook",
+        ]
+        # An accepted change takes effect: a 500 N clamp.
+        ok = call(
+            probe,
+            SetParameters,
+            "/controller/set_parameters",
+            SetParameters.Request(parameters=[value("max_force", 500.0)]),
+        )
+        assert ok.results[0].successful
+        send(20)
+        wait_for(lambda: np.allclose(commands[-1][1].forces, -500.0), 5.0, "the clamp at 500 N")
+
+        estop.publish(encode_estop(True))
+        wait_for(lambda: commands[-1][1].safety, 5.0, "the e-stop zero")
+        n_before = len(commands)
+        send(20)
+        wait_for(lambda: len(commands) >= n_before + 15, 5.0, "commands after the e-stop")
+        assert all(not cmd.forces.any() for _, cmd in commands[n_before:]), "e-stop must latch zero force"
+        estop.publish(encode_estop(False))  # false never releases
+        send(10)
+        time.sleep(0.1)
+        assert not commands[-1][1].forces.any()
+        reset = call(probe, Trigger, "/controller/reset_estop", Trigger.Request())
+        assert reset.success
+        send(20)
+        wait_for(lambda: np.allclose(commands[-1][1].forces, -500.0), 5.0, "force after the reset")
+        assert graph.procs["controller"].poll() is None, "the controller kept running"
+    log = graph.log("controller")
+    assert "refused" in log and "emergency stop engaged" in log
+
+
+def test_bad_start_parameter_is_refused_with_exit_status_2(tmp_path: Path) -> None:
+    domain = next_domain()
+    with Graph(domain, tmp_path) as graph:
+        graph.start("controller", controller="mpcx")
+        assert graph.wait("controller", 30.0) == 2
+        assert "parameter 'controller' = 'mpcx' is not one of" in graph.log("controller")
+        graph.start("track", track="wobbly")
+        assert graph.wait("track", 30.0) == 2
+        assert "unknown track 'wobbly'" in graph.log("track")
