@@ -29,6 +29,7 @@ from scipy import signal  # noqa: E402
 ACC_ORDER = (("leading", 1), ("centre", 0), ("trailing", 2))  # panel title, column within ACCELERATIONS
 ENDS = (("leading", 0), ("trailing", 1))
 DPI = 120
+PSD_MAX_HZ = 50.0
 
 
 def _series(run: Any, kind: str) -> list[tuple[str, np.ndarray]]:
@@ -75,13 +76,13 @@ def psd_figure(runs: Sequence[Any], skip: float) -> Any:
         nperseg = min(acc.shape[0], max(256, int(4 * fs)))  # ~0.25 Hz resolution
         for ax, (name, i) in zip(axes[:, 0], ACC_ORDER, strict=True):
             freq, pxx = signal.welch(acc[:, i], fs=fs, nperseg=nperseg)
-            keep = freq > 0
+            keep = (freq > 0) & (freq <= PSD_MAX_HZ)  # the ride band; the axis scales to it
             ax.loglog(freq[keep], pxx[keep], linewidth=0.8, label=_label(run, runs))
             ax.set_ylabel(f"{name} body acc. PSD\n((m/s²)²/Hz)", fontsize=8)
     for ax in axes[:, 0]:
         ax.grid(True, which="both", linewidth=0.3)
         ax.tick_params(labelsize=8)
-        ax.set_xlim(0.1, 50.0)
+        ax.set_xlim(0.1, PSD_MAX_HZ)
     axes[-1, 0].set_xlabel("frequency (Hz)")
     axes[0, 0].set_title(f"Body acceleration PSD (after {skip:g} s transient)", fontsize=10)
     axes[0, 0].legend(fontsize=7, loc="lower left")
