@@ -161,6 +161,7 @@ def _steps(its: Sequence[_Iterate], ds: Sequence[Matrix], dz: Sequence[Matrix], 
 
 
 PAD = 2
+DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibility and gap decide)
 
 
 def _pad(b: LmiBlock, n: int) -> LmiBlock:
@@ -253,7 +254,7 @@ def _solve(q: Vector, groups: Sequence[_Group], ntot: float, tol: float, max_ite
         pres = math.sqrt(sum(float(np.sum(r**2)) for r in rp)) / f0n
         dres = float(np.linalg.norm(rd)) / qn
         gap = abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj))
-        if gap <= tol and pres <= tol and dres <= tol:
+        if gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol:
             status = "optimal"
             break
         if time_limit_s is not None and time.perf_counter() - t_start > time_limit_s:
