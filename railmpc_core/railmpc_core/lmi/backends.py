@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -263,8 +264,10 @@ class CvxpyBackend:
         cp = self._cp
         self.xi.value = self.form.xi(x0)
         try:
-            self.problem.solve(solver=cp.CLARABEL, static_regularization_enable=False, tol_gap_abs=1e-9,
-                               tol_gap_rel=1e-9, tol_feas=1e-9)
+            with warnings.catch_warnings():  # "solution may be inaccurate": reported through the status instead
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=cp.CLARABEL, static_regularization_enable=False, tol_gap_abs=1e-9,
+                                   tol_gap_rel=1e-9, tol_feas=1e-9)
         except cp.error.SolverError as exc:
             return BackendResult(None, "failed", 0, str(exc))
         status = str(self.problem.status)
@@ -341,7 +344,9 @@ class CvxpyPaperBaseline:
         self.x0.value = np.asarray(x0, float)
         t = time.perf_counter()
         try:
-            self.problem.solve(solver=cp.CLARABEL)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=cp.CLARABEL)
             status = str(self.problem.status)
         except cp.error.SolverError as exc:
             status = f"solver_error: {exc}"
