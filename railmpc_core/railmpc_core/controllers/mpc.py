@@ -17,7 +17,7 @@ import numpy as np
 
 from railmpc_core.controllers.base import LinearController, Matrix, Vector
 from railmpc_core.errors import ConfigError
-from railmpc_core.lmi.background import BackgroundLmiSolver
+from railmpc_core.lmi.background import BackgroundGain, BackgroundLmiSolver
 from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX, LmiConfig, LmiMpcSolver, LmiResult
 from railmpc_core.measurement import N_MEASUREMENTS, STATE
 from railmpc_core.params import VehicleParams
@@ -43,7 +43,8 @@ class MpcController:
         if realtime and self.solver.constrained:
             self.background = BackgroundLmiSolver(model, self.config, w_variance=wvar)
         self.name = "mpc"
-        self.last_result: LmiResult | None = None
+        self.last_result: LmiResult | None = None  # realtime=False: the LMI result of the last step
+        self.last_background: BackgroundGain | None = None  # realtime=True: the gain info of the last step
         self.path_counts: Counter[str] = Counter()
         self.status_counts: Counter[str] = Counter()
 
@@ -55,6 +56,7 @@ class MpcController:
     def reset(self) -> None:
         self.solver.reset()
         self.last_result = None
+        self.last_background = None
         self.path_counts.clear()
         self.status_counts.clear()
 
@@ -66,6 +68,7 @@ class MpcController:
         x = np.asarray(m, dtype=float)[STATE]
         if self.background is not None:
             g = self.background.gain(x)
+            self.last_background = g
             self.path_counts[g.path] += 1
             self.status_counts[g.status] += 1
             ub: Vector = g.F @ x
