@@ -123,3 +123,32 @@ def test_oracle_point_is_feasible_for_the_scaled_lmi(model, unconstrained_solver
     v = f.v_from(*f.scaled_from_physical(alpha2, q, s.oracle.F @ q))
     assert f.min_eigs(v, x0).min() > -1e-8
     _ = hinf_oracle, performance_output
+
+
+@pytest.mark.parametrize("shrink", [0.3, 1.0, 3.0])
+def test_check_constraints_agrees_with_19_and_20_as_printed(model, constrained, shrink):
+    """check_constraints (the verifier of the constrained tests) against (19)-(20) built literally as printed:
+    the sign of each margin equals the sign of lambda_min of the printed block (Y = F Q)."""
+    from railmpc_core.lmi import check_constraints
+
+    s = constrained
+    sol = s.oracle
+    cfg = s.config
+    w2 = cfg.wbar**2
+    q = shrink * 400.0 * np.linalg.inv(sol.X)
+    f = sol.F
+    y = f @ q
+    margins = check_constraints(model, cfg, f, q)
+    for j, h in enumerate(np.eye(2)):
+        blk = np.block([[np.array([[cfg.u_max**2]]), (h @ y)[None, :]], [(h @ y)[:, None], q]])
+        lam = np.linalg.eigvalsh(blk).min()
+        assert np.sign(lam) == np.sign(margins[f"input_{j}"]) or abs(margins[f"input_{j}"]) < 1e-9
+    for j, i in enumerate((4, 5)):
+        e = np.eye(10)[[i]]
+        top = cfg.defl_max**2 - (1 + w2) * (e @ model.B1 @ model.B1.T @ e.T)
+        off = e @ (model.A @ q + model.B2 @ y)
+        blk = np.block([[top, off], [off.T, q / (1 + w2)]])
+        # scale rows/cols to unit diagonal so that the sign test is not lost in rounding
+        d = 1 / np.sqrt(np.abs(np.diag(blk)))
+        lam = np.linalg.eigvalsh(d[:, None] * blk * d[None, :]).min()
+        assert np.sign(lam) == np.sign(margins[f"state_{j}"]) or abs(margins[f"state_{j}"]) < 1e-9
