@@ -195,13 +195,13 @@ class SimNode(Node):
         try:
             cmd = decode_actuator(msg)
             j = self.clock.step(cmd.stamp_ns, c.ACTUATOR_TOPIC)
-            self.cmd_guard.check(cmd.stamp_ns)
             if j > self.k or j >= self.n:
                 raise MessageError(
                     c.ACTUATOR_TOPIC,
                     "stamp",
                     f"command stamp {cmd.stamp_ns} ns answers no measurement yet (at step {self.k})",
                 )
+            self.cmd_guard.check(cmd.stamp_ns)
         except MessageError as err:
             self.rejections.note(err)
             return

@@ -133,7 +133,14 @@ class Probe:
         out: list[Any] = []
 
         def on(msg: Any) -> None:
-            out.append((time.monotonic(), decode(msg) if decode else msg))
+            t = time.monotonic()
+            if decode is None:
+                out.append((t, msg))
+                return
+            try:
+                out.append((t, decode(msg)))
+            except ValueError:
+                pass  # e.g. a bad message the test itself injected on this topic
 
         self.node.create_subscription(msg_type, topic, on, qos)
         return out

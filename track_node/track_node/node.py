@@ -70,8 +70,10 @@ class TrackNode(Node):
 
     def on_step(self, msg: c.Header) -> None:
         try:
-            stamp, _mode = decode_step(msg)
+            stamp, mode = decode_step(msg)
             k = self.clock.step(stamp, c.STEP_TOPIC)
+            if mode == "lockstep" and k > self.sent + 1:  # a lock-step sim cannot be past what it was sent
+                raise MessageError(c.STEP_TOPIC, "stamp", f"step {k} is beyond the samples sent (up to {self.sent})")
             repeat = self.guard.check(stamp)
         except MessageError as err:
             self.rejections.note(err)
