@@ -5,7 +5,8 @@ once for every type it depends on (directly or through another dependency; depth
 dependency's own list in sorted order, every type once), a line of 80 `=`, a line `MSG: pkg/Type`
 and that type's `.msg` text. Files are copied byte for byte (trailing newline kept), so the text
 is the one `ros2 bag record -s mcap` writes. The `.msg` files are looked up in
-`<prefix>/share/<pkg>/msg/` for every prefix of `AMENT_PREFIX_PATH` (ROS's own search order).
+`<prefix>/share/<pkg>/msg/` for every prefix of `AMENT_PREFIX_PATH` (ROS's own search order), then
+in this Python's own prefix (the venv, where the PyPI ROS wheels put them).
 
 No ROS import: this runs wherever the `.msg` files are.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -68,8 +70,12 @@ def parse_dependencies(text: str, package: str) -> set[str]:
 
 
 def default_search_path() -> list[Path]:
-    """The prefixes of AMENT_PREFIX_PATH, in order (ROS's package search order)."""
-    return [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    """The prefixes of AMENT_PREFIX_PATH, in order (ROS's package search order), then this Python's prefix
+    (where the PyPI ROS wheels install `share/`) if it is not among them."""
+    prefixes = [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if Path(sys.prefix) not in prefixes:
+        prefixes.append(Path(sys.prefix))
+    return prefixes
 
 
 class MessageDefinitionCache:

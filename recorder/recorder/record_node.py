@@ -40,7 +40,7 @@ from recorder.mcap_writer import (
     OfferedQos,
     RecordingError,
 )
-from recorder.msg_definitions import split_type_name
+from recorder.msg_definitions import MessageDefinitionCache, split_type_name
 from recorder.run_config import collect_run_config
 from recorder.topics import DIAGNOSTICS, TopicSpec, contract_roles, contract_topics
 
@@ -209,8 +209,8 @@ class Recorder:
                     info.get("source_timestamp") or log_time,
                     info.get("publication_sequence_number") or 0,
                 )
-            except RecordingError as exc:
-                self.error = str(exc)
+            except (RecordingError, LookupError, ValueError) as exc:
+                self.error = f"topic {spec.name}: {exc}"
 
         return callback
 
@@ -301,8 +301,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         roles = contract_roles()
         if roles is not None:
             run_config["contract_topics"] = json.dumps(roles, sort_keys=True)
+        definitions = MessageDefinitionCache()
+        for spec in topics:  # every schema and message class resolves before a file is made
+            try:
+                definitions.full_text(spec.type_name)
+            except LookupError as exc:
+                raise ValueError(f"topic {spec.name}: {exc}") from None
+            message_class(spec.type_name)
         path = resolve_output(args.output)
-        writer = McapWriter(path, run_config=run_config, chunk_size=args.chunk_size, max_chunk_age=args.max_chunk_age)
+        writer = McapWriter(
+            path,
+            run_config=run_config,
+            chunk_size=args.chunk_size,
+            max_chunk_age=args.max_chunk_age,
+            definitions=definitions,
+        )
         try:
             check_free_space(path)
         except RecordingError:

@@ -237,3 +237,10 @@ def test_lockstep_replay_keeps_the_track_within_the_lookahead(tmp_path: Path, ro
     got = json.loads(out.strip().splitlines()[-1])
     assert got["received"] == list(range(n)) and got["values"] == list(w[:, 0])
     assert got["ahead"] <= 9  # never more than LOOKAHEAD samples past the newest step (+1 before step 0)
+
+
+def test_a_type_without_definition_is_a_clear_error_at_start(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    with pytest.raises(RecorderFailed) as failed:
+        start_recorder(tmp_path / "run.mcap", env=ros_env, topics=["/x:nope_msgs/msg/Thing"])
+    assert "topic /x: no nope_msgs/msg/Thing.msg under share/" in str(failed.value)
+    assert not (tmp_path / "run.mcap").exists()  # no file for a recording that cannot start
