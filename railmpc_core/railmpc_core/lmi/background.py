@@ -17,6 +17,7 @@ a solver slower than the loop. `close()` (or the context manager) stops the chil
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -43,9 +44,6 @@ class BackgroundGain:
 
 
 def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float) -> None:
-    import os
-
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     solver = LmiMpcSolver(model, config, w_variance=w_variance)
     conn.send(("ready", solver.rest_gain))
     while True:
@@ -66,7 +64,17 @@ class BackgroundLmiSolver:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_worker, args=(child, model, self.local.config, w_variance), daemon=True)
-        self._proc.start()
+        # the spawned child imports numpy before _worker runs: give it one BLAS thread through its environment
+        saved = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+        os.environ.update({k: "1" for k in saved})
+        try:
+            self._proc.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         if not self._conn.poll(start_timeout_s):
             self.close()
             raise RuntimeError("LMI background solver did not start")
