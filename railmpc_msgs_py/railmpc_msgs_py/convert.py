@@ -174,7 +174,7 @@ def _vector(values: Any, n: int, source: str, what: str) -> Vector:
         raise MessageError(source, "length", f"{what} has {v.size} value(s) {v.shape}, expected {n}")
     if not np.isfinite(v).all():
         bad = [i for i in range(n) if not math.isfinite(v[i])]
-        raise MessageError(source, "non_finite", f"{what}[{bad[0]}] = {v[bad[0]]!r} is not finite")
+        raise MessageError(source, "non_finite", f"{what}[{bad[0]}] = {float(v[bad[0]])!r} is not finite")
     return v
 
 
@@ -185,7 +185,9 @@ def _field(msg: JointState, attr: str, n: int, source: str) -> Vector:
     v = np.frombuffer(raw, dtype=np.float64).copy() if isinstance(raw, array.array) else np.array(raw, dtype=float)
     if not np.isfinite(v).all():
         i = int(np.flatnonzero(~np.isfinite(v))[0])
-        raise MessageError(source, "non_finite", f"JointState.{attr}[{i}] ({msg.name[i]}) = {v[i]!r} is not finite")
+        raise MessageError(
+            source, "non_finite", f"JointState.{attr}[{i}] ({msg.name[i]}) = {float(v[i])!r} is not finite"
+        )
     return v
 
 
