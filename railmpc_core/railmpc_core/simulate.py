@@ -6,7 +6,8 @@ Two engines give the same samples m[k], u[k] (railmpc_core.measurement):
 - "batch": for linear controllers, the closed loop (railmpc_core.closed_loop) in modal coordinates,
   z = V q with Acl = V diag(lambda) V^-1 and q_j[k+1] = lambda_j q_j[k] + (V^-1 Bcl w[k])_j run by
   scipy.signal.lfilter; equal to "step" to rounding (~1e-12 relative), much faster.
-"auto" picks "batch" when the controller is linear and its modal basis well conditioned, else "step".
+"auto" picks "batch" when the controller is a LinearController and its modal basis well conditioned, else
+"step". The LMI-MPC always steps (it solves Theorem 3.1 every sample), even where its optimum is linear.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 from scipy.signal import lfilter
 
 from railmpc_core.closed_loop import close_loop
-from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.base import Controller, LinearController
 from railmpc_core.errors import ConfigError
 from railmpc_core.measurement import N_MEASUREMENTS
 from railmpc_core.plant import Plant
@@ -69,11 +70,10 @@ def simulate_steps(controller: Controller, model: DiscreteModel, track: Track, p
 
 
 def simulate_batch(controller: Controller, model: DiscreteModel, track: Track) -> Run | None:
-    """The "batch" engine, or None when the controller is not linear or its modes are ill conditioned."""
-    linear = controller.linear_form()
-    if linear is None:
+    """The "batch" engine, or None when the controller is not a LinearController or its modes are ill conditioned."""
+    if not isinstance(controller, LinearController):
         return None
-    loop = close_loop(model, linear)
+    loop = close_loop(model, controller)
     lam, v = np.linalg.eig(loop.Acl)
     if np.linalg.cond(v) > MAX_MODAL_CONDITION:
         return None
@@ -103,5 +103,5 @@ def simulate(
         if run is not None:
             return run
         if engine == "batch":
-            raise ConfigError(f"--engine batch: controller '{controller.name}' is not linear time-invariant")
+            raise ConfigError(f"--engine batch: controller '{controller.name}' is not a linear time-invariant one")
     return simulate_steps(controller, model, track, progress)

@@ -14,6 +14,7 @@ from typing import Any, NoReturn
 
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
+from railmpc_core.controllers.mpc import add_mpc_options, mpc_config_from_args
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import VehicleParams, load_params
@@ -65,6 +66,7 @@ def add_controller_options(parser: argparse.ArgumentParser, default: str | None 
         help="practical skyhook: leaky-integrator corner in Hz; 0 = ideal skyhook from the state "
         "(default: %(default)g)",
     )
+    add_mpc_options(parser)
 
 
 def vehicle_params(args: argparse.Namespace) -> VehicleParams:
@@ -73,7 +75,8 @@ def vehicle_params(args: argparse.Namespace) -> VehicleParams:
 
 
 def controller_from_args(name: str, args: argparse.Namespace, p: VehicleParams) -> Controller:
-    options = ControllerOptions(skyhook_gain=args.skyhook_gain, skyhook_corner_hz=args.skyhook_fc)
+    mpc = mpc_config_from_args(args) if name == "mpc" else None
+    options = ControllerOptions(skyhook_gain=args.skyhook_gain, skyhook_corner_hz=args.skyhook_fc, mpc=mpc)
     return make_controller(name, p, options)
 
 

@@ -40,7 +40,9 @@ def cmd_paper(args: argparse.Namespace) -> int:
         lin = ctrl.linear_form()
         pred = predict_rms(lin, p).to_json() if lin is not None else None
         start = time.perf_counter()
-        run = simulate(ctrl, model, track, args.engine)
+        # batch: the MPC's unconstrained LTI limit (its exact optimum without constraints), simulated modally
+        simulated = lin if args.engine == "batch" and isinstance(ctrl, MpcController) and lin is not None else ctrl
+        run = simulate(simulated, model, track, args.engine)
         seconds = time.perf_counter() - start
         sim = run.rms(args.skip).to_json()
         entry: dict[str, Any] = {"label": label, "predicted": pred, "simulated": sim, "engine": run.engine,

@@ -34,14 +34,14 @@ def predicted(name: str, args: argparse.Namespace) -> RmsResult:
 
 
 class ProgressBar:
-    """A one-line progress bar on stderr, shown only for runs longer than `min_steps` samples."""
+    """A one-line progress bar on stderr, drawn once a run has taken longer than `after_s` seconds."""
 
-    def __init__(self, label: str, min_steps: int = 5000) -> None:
-        self.label, self.min_steps, self.last = label, min_steps, -1.0
-        self.enabled = True
+    def __init__(self, label: str, after_s: float = 2.0) -> None:
+        self.label, self.after_s, self.last = label, after_s, -1.0
+        self.start = time.perf_counter()
 
     def __call__(self, k: int, n: int) -> None:
-        if n < self.min_steps or not self.enabled:
+        if time.perf_counter() - self.start < self.after_s and (k < n or self.last < 0):
             return
         fraction = k / n
         if fraction - self.last >= 0.02 or k == n:
@@ -62,7 +62,10 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     start = time.perf_counter()
     run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"))
     elapsed = time.perf_counter() - start
-    info = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description}
+    info: dict[str, Any] = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description}
+    stats = getattr(controller, "stats", None)
+    if callable(stats):  # the LMI-MPC: which path produced each sample's gain
+        info["controller_stats"] = stats()
     return run.rms(args.skip), info
 
 

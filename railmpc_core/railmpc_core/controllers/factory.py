@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.passive import passive
@@ -10,15 +11,20 @@ from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN, ideal
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import VehicleParams
 
+if TYPE_CHECKING:
+    from railmpc_core.controllers.mpc import MpcConfig
+
 CONTROLLER_NAMES = ("passive", "skyhook", "mpc")
 
 
 @dataclass(frozen=True)
 class ControllerOptions:
-    """Controller settings. skyhook_corner_hz = 0 selects the ideal skyhook (state feedback)."""
+    """Controller settings. skyhook_corner_hz = 0 selects the ideal skyhook (state feedback); mpc None
+    is the paper's best row with constraints off (railmpc_core.controllers.mpc.MpcConfig defaults)."""
 
     skyhook_gain: float = DEFAULT_GAIN  # N s/m per end
     skyhook_corner_hz: float = DEFAULT_CORNER  # Hz, leaky-integrator corner of the practical skyhook
+    mpc: MpcConfig | None = None
 
 
 def make_controller(name: str, p: VehicleParams, options: ControllerOptions | None = None) -> Controller:
@@ -30,4 +36,8 @@ def make_controller(name: str, p: VehicleParams, options: ControllerOptions | No
         if o.skyhook_corner_hz == 0.0:
             return ideal_skyhook(o.skyhook_gain, p.half_bogie_spacing)
         return practical_skyhook(o.skyhook_gain, o.skyhook_corner_hz, p.sample_time)
+    if name == "mpc":  # imported here: the LMI machinery is not needed by the other controllers
+        from railmpc_core.controllers.mpc import mpc_from_args
+
+        return mpc_from_args(p, config=o.mpc)
     raise ConfigError(f"--controller: unknown controller '{name}' (expected one of: {', '.join(CONTROLLER_NAMES)})")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from railmpc_core.lmi import LmiConfig, LmiMpcSolver
 from railmpc_core.lmi.background import BackgroundLmiSolver
@@ -20,17 +18,14 @@ def test_background_solver_serves_gains_without_waiting(model, w_variance, state
     with BackgroundLmiSolver(model, cfg, w_variance=w_variance) as bg:
         g = bg.gain(x_cert)
         assert g.path == "certificate" and g.F is bg.local.oracle.F
-        t = time.perf_counter()
-        g = bg.gain(x_bind)  # hands the state to the child, returns at once
-        assert (time.perf_counter() - t) < 5e-3
+        g = bg.gain(x_bind)  # hands the state to the child and returns without its answer: it did not wait
         assert g.path == "rest"
         np.testing.assert_array_equal(g.F, bg.rest_gain)
-        worst = 0.0
-        for _ in range(50):  # the loop keeps running while the child solves
-            t = time.perf_counter()
-            bg.gain(x_bind)
-            worst = max(worst, time.perf_counter() - t)
-        assert worst < 5e-3
+        # The loop keeps running while the child solves: each call answers at once with the safe gain until the
+        # SDP result has arrived (no timing asserted here: latency is measured by bench/, not by tests).
+        paths = [bg.gain(x_bind).path for _ in range(50)]
+        assert set(paths) <= {"rest", "sdp-async"}
+        assert paths == sorted(paths, key=lambda p: p != "rest")  # rest ... rest, then sdp-async only
         assert bg.wait_idle(20.0)
         g = bg.gain(x_bind)
         assert g.path == "sdp-async" and g.age >= 1

@@ -30,7 +30,7 @@ def test_unconstrained_mpc_run_equals_its_linear_form(params, model, mpc):
     """Stepping the LMI every sample (certificate path) gives the samples of the LTI unconstrained limit."""
     track = random_track(params, 1.0, seed=3)
     step = simulate(mpc, model, track, "step")
-    batch = simulate(mpc, model, track, "batch")
+    batch = simulate(mpc.linear_form(), model, track, "batch")
     assert mpc.path_counts["certificate"] == len(track)
     scale = np.std(step.measurements, axis=0)
     np.testing.assert_allclose(batch.measurements / scale, step.measurements / scale, atol=1e-8)
@@ -48,7 +48,7 @@ def test_force_limit_holds_on_a_cosine_dip_where_the_unconstrained_controller_ex
     ~75 kN; with u_max = 60 kN (19) the constrained MPC (SDP on most samples) stays below it (docs/lmi.md)."""
     u_max = 60e3
     track = cosine_feature_track(params, 0.15, depth=0.1, wavelength=5.0, start=0.02)
-    free = simulate(mpc, model, track, "batch")
+    free = simulate(mpc.linear_form(), model, track, "batch")
     assert np.abs(free.forces).max() > 1.2 * u_max
     limited = MpcController(params, MpcConfig(u_max=u_max))
     run = simulate(limited, model, track, "step")
