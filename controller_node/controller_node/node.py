@@ -34,6 +34,8 @@ from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from controller_node.drivers.base import ActuatorDriver, DriverError, load_driver
+from controller_node.mpc import PARAMS as MPC_PARAMS
+from controller_node.mpc import RealtimeMpc, lockstep_mpc
 from controller_node.safety import SafeActuator, SafetyLimits
 from railmpc_msgs_py import contract as c
 
@@ -70,6 +72,7 @@ PARAMS = (
     ),
     ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
 )
+PARAMS = PARAMS + MPC_PARAMS
 SAFETY_PARAMS = ("max_force", "max_slew_rate", "watchdog_timeout")
 
 
@@ -80,8 +83,14 @@ class ControllerNode(Node):
         self.p = p
         vehicle = load_params(p["vehicle_params"] or None)
         self.dt = vehicle.sample_time
-        options = ControllerOptions(skyhook_gain=p["skyhook_gain"], skyhook_corner_hz=p["skyhook_corner_hz"])
-        self.controller = make_controller(p["controller"], vehicle, options)
+        self.controller: Any
+        if p["controller"] == "mpc" and p["mode"] == "realtime":
+            self.controller = RealtimeMpc(vehicle, p)  # the SDP runs in a process of its own
+        elif p["controller"] == "mpc":
+            self.controller = lockstep_mpc(vehicle, p)
+        else:
+            options = ControllerOptions(skyhook_gain=p["skyhook_gain"], skyhook_corner_hz=p["skyhook_corner_hz"])
+            self.controller = make_controller(p["controller"], vehicle, options)
         self.controller.reset()
         try:
             self.driver: ActuatorDriver = load_driver(p["driver"], f"node '{NODE_NAME}' parameter 'driver'")
@@ -158,7 +167,16 @@ class ControllerNode(Node):
         return response
 
     def path(self) -> str:
-        return str(getattr(self.controller, "last_path", "linear"))
+        """The path that produced the last command: linear | certificate | sdp | oracle | fallback | ..."""
+        ctrl = self.controller
+        if hasattr(ctrl, "last_path"):
+            return str(ctrl.last_path)
+        result = getattr(ctrl, "last_result", None)
+        return str(result.path) if result is not None else ("linear" if ctrl.name != "mpc" else "none")
+
+    def path_values(self) -> dict[str, object]:
+        counts = getattr(self.controller, "path_counts", None) or {}
+        return {f"path_{k}": v for k, v in sorted(counts.items())}
 
     def publish_diagnostics(self) -> None:
         status = self.driver.status()
@@ -171,6 +189,7 @@ class ControllerNode(Node):
             "solve_time_max_ms": 1e3 * self.solve_max,
             "solve_time_mean_ms": 1e3 * self.solve_sum / max(self.steps, 1),
             "gain_age": getattr(self.controller, "gain_age", 0),
+            **self.path_values(),
             "deadline_misses": self.deadline_misses,
             **self.safety.values(),
             **{f"driver_{k}": v for k, v in status.values.items()},
@@ -183,6 +202,9 @@ class ControllerNode(Node):
 
     def close(self) -> None:
         self.safety.stop()
+        close = getattr(self.controller, "close", None)
+        if callable(close):
+            close()
 
 
 def main() -> int:

@@ -36,7 +36,10 @@ def _fmt(v: Value) -> str:
         return "true" if v else "false"
     if isinstance(v, str):
         return f'"{v}"'
-    return repr(v)
+    text = repr(v)
+    if isinstance(v, float) and "e" in text and "." not in text:  # YAML 1.1 reads 1e-08 as a string
+        text = text.replace("e", ".0e")
+    return text
 
 
 def render() -> str:

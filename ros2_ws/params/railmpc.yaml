@@ -44,6 +44,15 @@ controller:
     realtime_priority: 0  # SCHED_FIFO priority of the process (0: normal scheduling) [0, 99]. read-only.
     debug_stall_at_step: -1  # testing: hang the control loop at this step (-1: never) [-1, 2147483647]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
+    mpc_gamma2: 1000.0  # LMI-MPC H-infinity level gamma^2 [1e-06, 1000000000000.0]. read-only.
+    mpc_q1: 44.44444444444444  # weight on body accelerations, (m/s^2)^-2 [0.0, 1000000000000.0]. read-only.
+    mpc_q2: 2500.0  # weight on secondary deflections, m^-2 [0.0, 1000000000000.0]. read-only.
+    mpc_r1: 1.0e-08  # weight on actuator forces, N^-2 [0.0, 1000000.0]. read-only.
+    mpc_wbar: 0.5  # disturbance bound ||w||_2, m/s [1e-09, 1000.0]. read-only.
+    mpc_u_max: 0.0  # force constraint per actuator, N (0: off) [0.0, 10000000.0]. read-only.
+    mpc_defl_max: 0.0  # secondary deflection constraint, m (0: off) [0.0, 1.0]. read-only.
+    mpc_backend: "ipm"  # SDP backend (railmpc_core.lmi.backends). read-only.
+    mpc_max_gain_age: 50  # realtime: an SDP gain is fresh for this many samples [1, 100000]. read-only.
     can_interface: "virtual"  # python-can interface (socketcan, virtual, pcan, ...). read-only.
     can_channel: "railmpc"  # CAN channel (e.g. can0). read-only.
     can_bitrate: 500000  # CAN bit rate, bit/s [10000, 8000000]. read-only.

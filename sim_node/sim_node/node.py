@@ -131,6 +131,7 @@ class SimNode(Node):
         )
         self.k = 0
         self.finished = False
+        self.warned_at = -1
         self.t_first: float | None = None  # monotonic time the first step completed
         self.t_last: float | None = None
         self.t_published = time.monotonic()
@@ -271,6 +272,14 @@ class SimNode(Node):
         if now - self.t_published > c.RESEND_PERIOD:
             self.counters["resends"] += 1
             self.publish_step(resend=True)
+        if now - self.t_waiting > 2.0 and self.warned_at != self.k:
+            self.warned_at = self.k
+            missing = [
+                what
+                for what, ok in (("command", self.cmd_for_k is not None), ("track", self.k in self.track_buf))
+                if not ok
+            ]
+            self.get_logger().warning(f"lock-step: step {self.k} waits for {' and '.join(missing)} (re-sending)")
 
     def run(self, executor: Executor) -> None:
         """The process's loop (called by run_node). lockstep: spin (it is event driven). realtime: the

@@ -186,7 +186,13 @@ def core_run(controller: str, duration: float, seed: int, track: str = "random")
     from railmpc_core.vehicle import discrete_model
 
     p = load_params()
-    return simulate(make_controller(controller, p), discrete_model(p), make_track(track, p, duration, seed), "step")
+    if controller == "mpc":  # the core's MPC with its default configuration (= the node's default parameters)
+        from railmpc_core.controllers.mpc import mpc_from_args
+
+        ctrl = mpc_from_args(p)
+    else:
+        ctrl = make_controller(controller, p)
+    return simulate(ctrl, discrete_model(p), make_track(track, p, duration, seed), "step")
 
 
 def load_sim_run(run_dir: Path) -> dict[str, np.ndarray]:

@@ -75,7 +75,7 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
 
         injected: dict[str, set[str]] = {t: set() for t in pubs}
         for _ in range(8):  # each kind several times: a best-effort depth-1 reader may drop one
-            k_ns = vehicle[-1][1].stamp_ns
+            k_ns = max(v.stamp_ns for _, v in vehicle[-50:])  # (this probe also hears its own injections)
             # the vehicle topic (controller's input)
             for kind, msg in bad_joint_states(encode_vehicle(k_ns, np.ones(15)), "position").items():
                 pubs[c.VEHICLE_TOPIC].publish(msg)

@@ -13,20 +13,7 @@ from tests.railmpc_bringup.graph import core_run, load_sim_run, next_domain, rai
 DURATION, SEED = 2.0, 7
 
 
-def controllers() -> list[str]:
-    from railmpc_core.controllers.factory import make_controller
-    from railmpc_core.params import load_params
-
-    names = ["passive", "skyhook"]
-    try:
-        make_controller("mpc", load_params())
-        names.append("mpc")
-    except Exception:  # noqa: BLE001 - the MPC is not wired into the factory yet
-        pass
-    return names
-
-
-@pytest.mark.parametrize("controller", controllers())
+@pytest.mark.parametrize("controller", ["passive", "skyhook", "mpc"])
 def test_lockstep_run_equals_core_simulation(controller: str, tmp_path: Path) -> None:
     out = railmpc_up(
         "--controller",

@@ -32,11 +32,14 @@ def test_gain_with_binding_constraints_uses_the_sdp(capsys):
     assert data["status"] in ("optimal", "inaccurate")
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["gain", "--state", "1,2,3"], "--state"),
-    (["gain", "--gamma2", "300"], "smallest feasible gamma2"),
-    (["gain", "--u-max", "-5"], "u_max"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["gain", "--state", "1,2,3"], "--state"),
+        (["gain", "--gamma2", "300"], "smallest feasible gamma2"),
+        (["gain", "--u-max", "-5"], "u_max"),
+    ],
+)
 def test_gain_errors_are_one_line_exit_2(capsys, argv, message):
     code, _, err = run(capsys, argv)
     assert code == 2 and message in err and err.count("\n") == 1
@@ -52,8 +55,23 @@ def test_paper_lists_the_table2_rows(capsys):
 
 
 def test_bench_lmi_json_contract(capsys):
-    code, out, _ = run(capsys, ["bench", "lmi", "--json", "--states", "8", "--repeat", "2", "--reference-states", "1",
-                                "--backends", "", "--no-baseline"])
+    code, out, _ = run(
+        capsys,
+        [
+            "bench",
+            "lmi",
+            "--json",
+            "--states",
+            "8",
+            "--repeat",
+            "2",
+            "--reference-states",
+            "1",
+            "--backends",
+            "",
+            "--no-baseline",
+        ],
+    )
     data = json.loads(out)
     assert code == 0 and data["states"] == 8
     assert 0 < data["binding_fraction"] < 1

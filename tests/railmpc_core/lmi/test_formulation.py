@@ -18,12 +18,12 @@ def paper_18(model, perf, gamma2, alpha2, q, y):
     a = model.A @ q + model.B2 @ y
     m = np.zeros((2 * n + nw + nz,) * 2)
     m[:n, :n] = -q
-    m[n:n + nw, n:n + nw] = -alpha2 * gamma2 * np.eye(nw)
-    m[n + nw:2 * n + nw, :n] = a
-    m[n + nw:2 * n + nw, n:n + nw] = alpha2 * model.B1
-    m[n + nw:2 * n + nw, n + nw:2 * n + nw] = -q
-    m[2 * n + nw:, :n] = g
-    m[2 * n + nw:, 2 * n + nw:] = -alpha2 * np.eye(nz)
+    m[n : n + nw, n : n + nw] = -alpha2 * gamma2 * np.eye(nw)
+    m[n + nw : 2 * n + nw, :n] = a
+    m[n + nw : 2 * n + nw, n : n + nw] = alpha2 * model.B1
+    m[n + nw : 2 * n + nw, n + nw : 2 * n + nw] = -q
+    m[2 * n + nw :, :n] = g
+    m[2 * n + nw :, 2 * n + nw :] = -alpha2 * np.eye(nz)
     return np.tril(m) + np.tril(m, -1).T
 
 
@@ -61,9 +61,9 @@ def test_18h_is_a_congruence_of_18(model, constrained, state_cov):
     t = np.zeros((2 * n + nw, 2 * n + nw))  # paper coords (a, b, c) from mine (e, b, c)
     e_s, b_s, c_s = sxi, math.sqrt(dt / rho) * np.eye(nw), sxi / math.sqrt(dt)
     t[:n, :n] = e_s
-    t[:n, n + nw:] = c_s  # a = e + c
-    t[n:n + nw, n:n + nw] = b_s
-    t[n + nw:, n + nw:] = c_s
+    t[:n, n + nw :] = c_s  # a = e + c
+    t[n : n + nw, n : n + nw] = b_s
+    t[n + nw :, n + nw :] = c_s
     transformed = t.T @ p_red @ t / (dt * sc.kappa)
     scale = np.abs(m_red).max()
     np.testing.assert_allclose(transformed, m_red, atol=1e-9 * scale)

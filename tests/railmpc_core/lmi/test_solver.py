@@ -98,8 +98,10 @@ def test_infeasible_gamma2_is_a_clear_error_with_the_smallest_feasible_value(mod
         LmiMpcSolver(model, LmiConfig(gamma2=300.0))
 
 
-@pytest.mark.parametrize("bad", [{"gamma2": -1.0}, {"wbar": 0.0}, {"u_max": float("nan")}, {"r1": 0.0},
-                                 {"backend": "nope"}, {"defl_max": -0.1}])
+@pytest.mark.parametrize(
+    "bad",
+    [{"gamma2": -1.0}, {"wbar": 0.0}, {"u_max": float("nan")}, {"r1": 0.0}, {"backend": "nope"}, {"defl_max": -0.1}],
+)
 def test_bad_configuration_is_refused(model, bad):
     with pytest.raises(ConfigError, match=next(iter(bad))):
         LmiMpcSolver(model, LmiConfig(**bad))
@@ -122,10 +124,15 @@ class _Broken:
         return self.outcome
 
 
-@pytest.mark.parametrize("outcome, status", [(BackendResult(None, "failed", 3, "stall"), "failed"),
-                                             (BackendResult(None, "timeout", 9), "timeout"),
-                                             (ArithmeticError("overflow"), "failed"),
-                                             (BackendResult(np.full(76, np.nan), "optimal", 5), "failed")])
+@pytest.mark.parametrize(
+    "outcome, status",
+    [
+        (BackendResult(None, "failed", 3, "stall"), "failed"),
+        (BackendResult(None, "timeout", 9), "timeout"),
+        (ArithmeticError("overflow"), "failed"),
+        (BackendResult(np.full(76, np.nan), "optimal", 5), "failed"),
+    ],
+)
 def test_solver_failure_keeps_the_last_valid_gain(constrained, state_cov, outcome, status):
     s = constrained
     big = draw_states(state_cov, 1, seed=5, scale=2.0)[0]
