@@ -1,7 +1,7 @@
 """The LMI-MPC in the controller node: the core's MpcController in lock-step, a GIL-free variant in real time.
 
-Lock-step: `railmpc_core.controllers.mpc.MpcController` exactly as `railmpc simulate` runs it (certificate
-or SDP solved inline, every step), so the graph equals the core to the bit.
+Lock-step: `railmpc_core.controllers.factory.make_controller("mpc", ...)` exactly as `railmpc simulate`
+runs it (certificate or SDP solved inline, every step), so the graph equals the core to the bit.
 
 Real time: `RealtimeMpc` keeps the SDP out of the 1 kHz loop's process (railmpc_core.lmi.background: the
 solver holds the GIL for milliseconds, DESIGN.md §3) and applies, every step, the first valid gain of:
@@ -60,9 +60,10 @@ def mpc_config(p: dict[str, Any]) -> Any:
 
 
 def lockstep_mpc(vehicle: VehicleParams, p: dict[str, Any]) -> Any:
-    from railmpc_core.controllers.mpc import mpc_from_args
+    """The core's MpcController through the factory, as `railmpc simulate --controller mpc` builds it."""
+    from railmpc_core.controllers.factory import ControllerOptions, make_controller
 
-    return mpc_from_args(vehicle, None, mpc_config(p), source="node 'controller' mpc_* parameters")
+    return make_controller("mpc", vehicle, ControllerOptions(mpc=mpc_config(p)))
 
 
 class RealtimeMpc:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import rclpy
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
 from railmpc_core.params import load_params
@@ -29,7 +30,8 @@ from railmpc_msgs_py.convert import (
     encode_diagnostics,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import run_node, set_realtime_priority
+from railmpc_msgs_py.runtime import HotLoop, run_node, set_realtime_priority, spin_in_thread, stop_thread
+from rclpy.executors import Executor
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -107,7 +109,9 @@ class ControllerNode(Node):
         self.solve_max = 0.0
         self.solve_sum = 0.0
         self.stall_at = int(p["debug_stall_at_step"])
-        self.create_subscription(
+        # the measurements go through the hot loop (railmpc_msgs_py.runtime.HotLoop) on a node of their own
+        self.hot = HotLoop(rclpy.create_node(f"{NODE_NAME}_io", context=self.context, start_parameter_services=False))
+        self.hot.subscribe(
             c.JointState, c.VEHICLE_TOPIC, self.on_vehicle, c.CONTROL_QOS, event_callbacks=c.hot_subscription_events()
         )
         self.create_subscription(c.Bool, c.ESTOP_TOPIC, self.on_estop, c.ESTOP_QOS)
@@ -139,8 +143,9 @@ class ControllerNode(Node):
             return
         if self.steps == self.stall_at:
             self.get_logger().warning(f"debug_stall_at_step: control loop hangs at step {self.steps}")
-            while True:
-                time.sleep(1.0)
+            while rclpy.ok():
+                time.sleep(0.05)
+            return
         u = self.controller.step(meas.values)
         self.safety.command(meas.stamp_ns, u)
         self.steps += 1
@@ -200,7 +205,17 @@ class ControllerNode(Node):
         message = status.message or ("estop latched" if self.safety.latched else self.path())
         self.pub_diag.publish(encode_diagnostics(time.time_ns(), NODE_NAME, level, message, values))
 
+    def run(self, executor: Executor) -> None:
+        """The process's loop (called by run_node): the control loop is the hot loop on this thread; the
+        executor (e-stop, parameters, services, /diagnostics) spins in another; the watchdog in a third."""
+        thread = spin_in_thread(executor)
+        try:
+            self.hot.spin()
+        finally:
+            stop_thread(executor, thread)
+
     def close(self) -> None:
+        self.hot.destroy()
         self.safety.stop()
         close = getattr(self.controller, "close", None)
         if callable(close):

@@ -1,4 +1,5 @@
-"""What every railmpc node process shares: start-up, a clean stop on SIGINT/SIGTERM, exit status.
+"""What every railmpc node process shares: start-up, a clean stop on SIGINT/SIGTERM, exit status, and
+the hot loop that takes the per-step messages without the executor's overhead.
 
 `run_node(factory)` initialises rclpy with the process arguments (so ``--ros-args --params-file ...``
 works as with ``ros2 run``), builds the node, spins it on a persistent executor, and turns a
@@ -15,8 +16,11 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
 
 from railmpc_msgs_py.convert import MessageError
 
@@ -80,3 +84,96 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
+
+
+def stop_thread(executor: Executor, thread: threading.Thread) -> None:
+    """Stop a `spin_in_thread` thread and wait for it (before any node is destroyed under it)."""
+    _stop.set()
+    try:
+        executor.wake()
+    except Exception:  # noqa: BLE001 - already shut down
+        pass
+    thread.join(2.0)
+
+
+def spin_in_thread(executor: Executor, name: str = "railmpc-executor") -> threading.Thread:
+    """Spin `executor` (parameters, services, timers, slow topics) in a daemon thread until stop."""
+
+    def spin() -> None:
+        try:
+            while rclpy.ok() and not _stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+
+    thread = threading.Thread(target=spin, name=name, daemon=True)
+    thread.start()
+    return thread
+
+
+class HotLoop:
+    """The per-step subscriptions of a node, waited on with one rcl wait set and taken directly.
+
+    rclpy's executors rebuild their wait set from every entity of their nodes at each wake-up (about
+    0.1-0.2 ms of Python per message here); the 1 kHz path cannot afford it. The hot subscriptions live on
+    a node of their own (``<name>_io``, not in any executor), and `spin_once` waits on just them plus the
+    SIGINT guard condition, then takes every queued message and calls its callback. Everything else of the
+    node (parameters, services, timers, /diagnostics) stays on the normal executor, in another thread.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.entries: list[tuple[Subscription, Callable[[Any], None]]] = []
+        self.guard = SignalHandlerGuardCondition(context=node.context)
+        self._wait_set: Any = None
+
+    def subscribe(
+        self, msg_type: type, topic: str, callback: Callable[[Any], None], qos: Any, **kw: Any
+    ) -> Subscription:
+        sub = self.node.create_subscription(msg_type, topic, _never_called, qos, **kw)
+        self.entries.append((sub, callback))
+        self._wait_set = None
+        return sub
+
+    def spin_once(self, timeout_sec: float) -> int:
+        """Wait up to `timeout_sec` for messages; run the callbacks of all that came; their number."""
+        if self._wait_set is None:
+            self._wait_set = _rclpy.WaitSet(len(self.entries), 1, 0, 0, 0, 0, self.node.context.handle)
+        ws = self._wait_set
+        ws.clear_entities()
+        for sub, _ in self.entries:
+            ws.add_subscription(sub.handle)
+        ws.add_guard_condition(self.guard.handle)
+        ws.wait(max(int(timeout_sec * 1e9), 0))
+        ready = ws.get_ready_entities("subscription")
+        count = 0
+        if not ready:
+            return 0
+        for sub, callback in self.entries:
+            if sub.handle.pointer not in ready:
+                continue
+            while True:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    break
+                callback(taken[0])
+                count += 1
+        return count
+
+    def spin(self) -> None:
+        """Until SIGINT/SIGTERM or `request_stop()`."""
+        while rclpy.ok() and not _stop.is_set():
+            try:
+                self.spin_once(0.1)
+            except Exception:
+                if rclpy.ok() and not _stop.is_set():
+                    raise
+                return  # the context went down while waiting (SIGINT/SIGTERM)
+
+    def destroy(self) -> None:
+        self.guard.destroy()
+        self.node.destroy_node()
+
+
+def _never_called(msg: Any) -> None:  # pragma: no cover - the hot loop takes the messages itself
+    raise AssertionError("a hot subscription was spun by an executor")

@@ -54,7 +54,15 @@ from railmpc_msgs_py.convert import (
     encode_vehicle,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import request_stop, run_node, set_realtime_priority, stop_requested
+from railmpc_msgs_py.runtime import (
+    HotLoop,
+    request_stop,
+    run_node,
+    set_realtime_priority,
+    spin_in_thread,
+    stop_requested,
+    stop_thread,
+)
 from rclpy.executors import Executor
 from rclpy.node import Node
 
@@ -140,7 +148,7 @@ class SimNode(Node):
         self.track_buf: dict[int, np.ndarray] = {}
         self.cmd_for_k: np.ndarray | None = None  # lockstep: the command stamped t_k
         self.newest: tuple[int, np.ndarray, float] | None = None  # realtime: (stamp, forces, receive time)
-        self.lock = threading.Lock()
+        self.lock = threading.RLock()  # the hot loop, the executor thread (timers) and the 1 kHz thread
         self.rejections = Rejections(self.get_logger())
         self.cmd_guard = StampGuard(c.ACTUATOR_TOPIC)
 
@@ -153,10 +161,10 @@ class SimNode(Node):
         self.pub_step = self.create_publisher(c.Header, c.STEP_TOPIC, c.STEP_QOS, **pub_events)
         self.pub_clock = self.create_publisher(c.Clock, c.CLOCK_TOPIC, c.CLOCK_QOS, **pub_events)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
-        self.sub_track = self.create_subscription(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS, **sub_events)
-        self.sub_cmd = self.create_subscription(
-            c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS, **sub_events
-        )
+        # the per-step inputs go through the hot loop (railmpc_msgs_py.runtime.HotLoop) on a node of their own
+        self.hot = HotLoop(rclpy.create_node(f"{NODE_NAME}_io", context=self.context, start_parameter_services=False))
+        self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS, **sub_events)
+        self.sub_cmd = self.hot.subscribe(c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS, **sub_events)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode}: {self.n} steps of {self.dt:g} s")
         if self.mode == "lockstep":
@@ -176,6 +184,10 @@ class SimNode(Node):
 
     # ---- inputs --------------------------------------------------------------------------------
     def on_track(self, msg: c.JointState) -> None:
+        with self.lock:
+            self._on_track(msg)
+
+    def _on_track(self, msg: c.JointState) -> None:
         try:
             sample = decode_track(msg)
             j = self.clock.step(sample.stamp_ns, c.TRACK_TOPIC)
@@ -193,6 +205,10 @@ class SimNode(Node):
 
     def on_command(self, msg: c.JointState) -> None:
         now = time.monotonic()
+        with self.lock:
+            self._on_command(msg, now)
+
+    def _on_command(self, msg: c.JointState, now: float) -> None:
         try:
             cmd = decode_actuator(msg)
             j = self.clock.step(cmd.stamp_ns, c.ACTUATOR_TOPIC)
@@ -260,6 +276,10 @@ class SimNode(Node):
                 self.finish()
 
     def on_lockstep_timer(self) -> None:
+        with self.lock:
+            self._on_lockstep_timer()
+
+    def _on_lockstep_timer(self) -> None:
         if self.finished:
             return
         now = time.monotonic()
@@ -282,17 +302,21 @@ class SimNode(Node):
             self.get_logger().warning(f"lock-step: step {self.k} waits for {' and '.join(missing)} (re-sending)")
 
     def run(self, executor: Executor) -> None:
-        """The process's loop (called by run_node). lockstep: spin (it is event driven). realtime: the
-        1 kHz loop runs in a thread of its own sleeping to each deadline, while this thread spins the
-        executor (one persistent wait, so a command is taken as soon as it arrives)."""
-        if self.mode == "realtime":
-            threading.Thread(target=self.realtime_main, name="sim-1kHz", daemon=True).start()
-        while rclpy.ok() and not stop_requested():
-            executor.spin_once(timeout_sec=0.1)
-        if self.mode == "realtime":  # let the last /diagnostics out
-            linger = time.monotonic() + 0.3
-            while rclpy.ok() and time.monotonic() < linger:
-                executor.spin_once(timeout_sec=0.05)
+        """The process's loop (called by run_node): this thread runs the hot loop (commands and track
+        samples, taken as soon as they arrive); the executor (parameters, timers, /diagnostics) spins in a
+        thread of its own; in realtime the 1 kHz loop is a third thread sleeping to each deadline."""
+        thread = spin_in_thread(executor)
+        try:
+            if self.mode == "realtime":
+                threading.Thread(target=self.realtime_main, name="sim-1kHz", daemon=True).start()
+            self.hot.spin()
+            if self.mode == "realtime":  # let the last /diagnostics out
+                time.sleep(0.3)
+        finally:
+            stop_thread(executor, thread)
+
+    def close(self) -> None:
+        self.hot.destroy()
 
     def realtime_main(self) -> None:
         try:

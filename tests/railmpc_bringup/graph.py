@@ -186,12 +186,7 @@ def core_run(controller: str, duration: float, seed: int, track: str = "random")
     from railmpc_core.vehicle import discrete_model
 
     p = load_params()
-    if controller == "mpc":  # the core's MPC with its default configuration (= the node's default parameters)
-        from railmpc_core.controllers.mpc import mpc_from_args
-
-        ctrl = mpc_from_args(p)
-    else:
-        ctrl = make_controller(controller, p)
+    ctrl = make_controller(controller, p)  # default options = the nodes' default parameters
     return simulate(ctrl, discrete_model(p), make_track(track, p, duration, seed), "step")
 
 
