@@ -82,12 +82,36 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
         for name in ("sim", "controller", "track"):
             per_node[name]["realtime_priority"] = args.realtime_priority
     values = {**common, **per_node[node]}
+    for item in args.param or []:
+        target, _, assignment = item.partition(":")
+        if target == node:
+            key, _, text = assignment.partition("=")
+            values[key] = _yaml_scalar(text)
     if node == "track":
         values.pop("mode", None)
     out = ["--ros-args", "--params-file", str(ros_params)]
     for key, value in values.items():
         out += ["-p", f"{key}:={_ros_value(value)}"]
     return out + ["--log-level", args.log_level]
+
+
+def _yaml_scalar(text: str) -> Any:
+    import yaml
+
+    value = yaml.safe_load(text) if text else ""
+    if isinstance(value, str):
+        try:
+            return float(value)  # YAML 1.1 reads 1e-8 as text
+        except ValueError:
+            return value
+    return value
+
+
+def _param(text: str) -> str:
+    node, sep, assignment = text.partition(":")
+    if not sep or node not in {n for _, n in NODES} or "=" not in assignment or not assignment.split("=")[0]:
+        raise argparse.ArgumentTypeError(f"'{text}': expected NODE:NAME=VALUE with NODE one of controller, track, sim")
+    return text
 
 
 def _ros_value(value: Any) -> str:
@@ -226,7 +250,7 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
             time.sleep(0.05)
         t_done = time.monotonic()
         others = [n for n in procs if n != "sim" and procs[n].poll() is None]
-        listener.wait_fresh(others, t_done, timeout=1.5)
+        listener.wait_fresh(others, t_done, timeout=3.0)
     finally:
         codes = {node: stop(proc) for node, proc in reversed(list(procs.items()))}
         listener.close()
@@ -293,6 +317,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0,
         metavar="P",
         help="realtime mode: SCHED_FIFO priority 1-99 of the node processes (default: 0, normal scheduling)",
+    )
+    parser.add_argument(
+        "--param",
+        action="append",
+        type=_param,
+        metavar="NODE:NAME=VALUE",
+        help="set a node parameter, e.g. controller:mpc_u_max=60000 (repeatable; see docs/ros.md)",
     )
     parser.add_argument("--run-dir", metavar="DIR", help="where logs and the sim's results go (default: a temp dir)")
     parser.add_argument("--workspace", metavar="DIR", help="colcon workspace (default: this tree's ros2_ws)")
