@@ -39,7 +39,7 @@ PARAMS = (
     ParamSpec("mpc_u_max", 0.0, "force constraint per actuator, N (0: off)", read_only=True, low=0.0, high=1e7),
     ParamSpec("mpc_defl_max", 0.0, "secondary deflection constraint, m (0: off)", read_only=True, low=0.0, high=1.0),
     ParamSpec("mpc_backend", "ipm", "SDP backend (railmpc_core.lmi.backends)", read_only=True),
-    ParamSpec("mpc_max_gain_age", 50, "realtime: an SDP gain is fresh for this many samples", True, 1, 100000),
+    ParamSpec("mpc_max_gain_age", 250, "realtime: an SDP gain is fresh for this many samples", True, 1, 100000),
 )
 
 

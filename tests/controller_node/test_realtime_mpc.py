@@ -1,0 +1,25 @@
+"""The LMI-MPC in real time: the SDP runs in a process of its own, the 1 kHz loop always has a gain."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from tests.railmpc_bringup.graph import next_domain, railmpc_up
+
+
+def test_realtime_mpc_with_binding_constraints(tmp_path: Path) -> None:
+    out = railmpc_up(
+        "--controller", "mpc", "--mode", "realtime", "--duration", "4", "--realtime-priority", "20",
+        "--param", "controller:mpc_u_max=60000.0", "--param", "controller:mpc_defl_max=0.06",
+        domain=next_domain(), run_dir=tmp_path, timeout=180.0,
+    )  # fmt: skip
+    assert out["steps"] == 4000
+    c = out["diagnostics"]["controller"]
+    paths = {k.removeprefix("path_"): v for k, v in c.items() if k.startswith("path_")}
+    assert paths.get("certificate", 0) > 0, paths
+    assert paths.get("sdp", 0) + paths.get("oracle", 0) > 0, f"the constraints never bound: {paths}"
+    assert paths.get("fallback", 0) == 0
+    assert sum(paths.values()) == c["steps"]
+    # An SDP solve takes tens of ms here: none of them ran inside the loop.
+    assert c["solve_time_max_ms"] < 20.0, c["solve_time_max_ms"]
+    assert out["rms"]["force_kN"]["leading"] > 0.1
