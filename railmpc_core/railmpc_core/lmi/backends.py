@@ -68,9 +68,16 @@ class IpmBackend:
                  time_limit_s: float | None = None) -> None:
         self.form, self.tol, self.max_iter, self.time_limit_s = form, tol, max_iter, time_limit_s
 
+        self.structure = form.matrix_structure()  # Qh, Yh as one matrix: Kronecker-structured Schur complement
         self.problem = LmiProblem(form.q, [LmiBlock(f0, fb) for f0, fb in zip(form.F0_blocks, form.F_blocks,
-                                                                                 strict=True)])
+                                                                                 strict=True)], self.structure)
         self._phase1: LmiProblem | None = None
+        self._typical: list[Matrix] | None = None
+
+    def set_typical(self, v: Vector) -> None:
+        """Scale the starting point by the blocks at a typical solution v (LmiProblem.set_start_scale)."""
+        self._typical = self.form.blocks(*self.form.unpack(v), np.zeros(self.form.n))
+        self.problem.set_start_scale(self._typical)
 
     def solve(self, x0: Vector) -> BackendResult:
         f = self.form
@@ -100,7 +107,9 @@ class IpmBackend:
                       for f0, fb in zip(f.F0_blocks, f.F_blocks, strict=True)]
             q = np.zeros(f.n_var + 1)
             q[-1] = 1.0
-            self._phase1 = LmiProblem(q, blocks)
+            self._phase1 = LmiProblem(q, blocks, self.structure)
+            if self._typical is not None:
+                self._phase1.set_start_scale(self._typical)
         self._phase1.set_f0(0, self.form.f0_blocks_for(x0)[0])
         r = self._phase1.solve(tol=1e-7, max_iter=self.max_iter)
         if r.dres < 1e-6 and r.dobj > 1e-6:

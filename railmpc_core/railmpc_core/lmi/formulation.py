@@ -57,6 +57,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.ipm import MatrixStructure
 from railmpc_core.lmi.oracle import HinfSolution
 from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
@@ -276,6 +277,43 @@ class LmiFormulation:
         self.xi_rows = np.array([(j * (j + 1)) // 2 for j in range(2, self.n + 2)])
         self.q = np.zeros(self.n_var)  # objective: ah
         self.q[0] = 1.0
+
+    def matrix_structure(self) -> MatrixStructure:
+        """Qh and Yh as one matrix X = [Qh; Yh] (12 x 10) and every block as sum_t U_t X V_t' + V_t X' U_t'.
+
+        Lets the interior-point solver form the Schur complement of the 75 matrix variables from a few small
+        products (railmpc_core.lmi.ipm.MatrixStructure); ah stays a dense variable. With Iq = [I 0], Iy = [0 I]
+        (Qh = Iq X, Yh = Iy X) and row selections J of each block:
+        (17h): U = Iq/2 on rows 2.., V = J_q.  -(18h): V1 = J_e, U1 = -(-J_e Iq/2 + sqrt(dt) J_c [Adh B2h]
+        + sqrt(dt/rho) J_z [Lx Lu]); V2 = J_c, U2 = -(J_c [Adh B2h] + J_z [Lx Lu]/sqrt(rho)).
+        (19h): U = J_t h Iy + J_b Iq/2, V = J_b.  (20h): U = J_t e [Ah B2zh] + J_b Iq/2, V = J_b.
+        """
+        n, nu, nz = self.n, self.nu, self.nz
+        nw = self.b1h.shape[1]
+        r = n + nu
+        iq = np.eye(n, r)
+        iy = np.eye(nu, r, n)
+        dt, rho = self.model.dt, self.rho
+        terms: list[list[tuple[Matrix, Matrix]]] = []
+        j17 = np.eye(n + 2)[:, 2:]
+        terms.append([(0.5 * j17 @ iq, j17)])
+        eye18 = np.eye(2 * n + nw + nz)
+        je, jc, jz = eye18[:, :n], eye18[:, n + nw:2 * n + nw], eye18[:, 2 * n + nw:]
+        mx = np.hstack([self.adh, self.b2h])
+        gx = np.hstack([self.lx, self.lu])
+        u1 = -(-0.5 * je @ iq + math.sqrt(dt) * jc @ mx + math.sqrt(dt / rho) * jz @ gx)
+        u2 = -(jc @ mx + jz @ gx / math.sqrt(rho))
+        terms.append([(u1, je), (u2, jc)])
+        ab = np.hstack([self.ah, self.b2zh])
+        for rows, lin in [(h, h @ iy) for h in self.hrows] + [(e, e @ ab) for e in self.erows]:
+            k = rows.shape[0]
+            eye = np.eye(k + n)
+            jt, jb = eye[:, :k], eye[:, k:]
+            terms.append([(jt @ lin + 0.5 * jb @ iq, jb)])
+        rows_q, cols_q = self._qidx
+        pos = [[i + r * j, j + r * i if i != j else -1] for i, j in zip(rows_q, cols_q, strict=True)]
+        pos += [[n + a + r * b, -1] for a in range(nu) for b in range(n)]
+        return MatrixStructure((r, n), np.arange(1, self.n_var), np.array(pos), terms)
 
     def f0_blocks_for(self, x0: Vector) -> list[Matrix]:
         """Constant terms F0 of each LMI block at state x0 (only (17h) changes)."""

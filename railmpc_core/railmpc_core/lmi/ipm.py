@@ -4,15 +4,31 @@
     (D)  max -<F0, Z>  s.t.  <F_i, Z> = q_i,  Z >= 0
 
 Infeasible-start path following with the HKM search direction and Mehrotra's predictor-corrector:
-with residuals rp = F(v) - S, rd = q - <F, Z> and the complementarity target Rc,
+with residuals rp = F(v) - S, rd = q - <F, Z>, W = S^-1 and the complementarity target Rc,
 
-    dS = rp + sum_j dv_j F_j,   dZ = sym((Rc - Z dS) S^-1),
-    M dv = <F_i, Rc S^-1> - <F_i, Z rp S^-1> - rd_i,   M_ij = <F_i, S^-1 F_j Z>   (Schur complement, SPD)
+    dS = rp + sum_j dv_j F_j,   dZ = sym((Rc - Z dS) W),
+    M dv = <F_i, Rc W> - <F_i, Z rp W> - rd_i,   M_ij = <F_i, W F_j Z>   (Schur complement, SPD)
 
 Predictor Rc = -ZS; corrector Rc = sigma mu I - ZS - dZa dSa, sigma = (mu_aff/mu)^3. Steps keep S, Z
-positive definite (fraction 0.98 of the largest step). The Schur matrix is formed with batched
-matrix products over all variables at once, which is what makes a 76-variable problem with a 28x28 block
-take ~0.3-1 ms per iteration here.
+positive definite (fraction step_fraction of the largest step, from the eigenvalues of L^-1 dS L^-T).
+
+Cost. All blocks live in one flat buffer (blocks of equal size stacked, blocks at most PAD smaller padded),
+so residuals, adjoints and updates are one matrix-vector product or one elementwise call each. The Schur
+matrix is the expensive part; two ways of forming it:
+
+- dense variables j: M[:, j] = <F_i, W F_j Z> for all i (two batched products per block size, then one
+  matrix product with the stacked F);
+- a matrix variable X (MatrixStructure): when a group of variables forms a matrix X (here X = [Qh; Yh])
+  and every block is A(X) = sum_t (U_t X V_t' + V_t X' U_t'), the Schur operator X -> A*(W A(X) Z), with
+  A*(G) = sum_s U_s'(G + G')V_s, is, in vec(X) coordinates (K the commutation matrix),
+
+      sum_{b,s,t} kron(V_s'ZV_t, U_s'WU_t) + kron(V_s'WV_t, U_s'ZU_t)
+                  + [kron(V_s'ZU_t, U_s'WV_t) + kron(V_s'WU_t, U_s'ZV_t)] K
+
+  (from tr(U_s E_i V_s' W U_t E_j V_t' Z) etc.), i.e. products of the small matrices C_b'WC_b and C_b'ZC_b
+  with C_b = [U_1 .. U_T V_1 .. V_T], summed by one matrix product, then mapped to the variables by the
+  duplication pattern of X. For this LMI that is ~0.2 Mflop instead of ~10 (tests check it against the
+  dense formula).
 """
 
 from __future__ import annotations
@@ -23,8 +39,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse as sp
+import scipy.linalg.lapack
 from numpy.typing import NDArray
 
 Matrix = NDArray[np.float64]
@@ -45,11 +60,11 @@ class IpmResult:
 
 @dataclass
 class WarmPoint:
-    """An interior iterate (v, S per group, Z per group) to restart from."""
+    """An interior iterate (v, S and Z as the solver's flat buffers) to restart from."""
 
     v: Vector
-    S: list[Matrix]
-    Z: list[Matrix]
+    S: Vector
+    Z: Vector
 
 
 @dataclass
@@ -60,108 +75,52 @@ class LmiBlock:
     F: NDArray[np.float64]
 
 
-class _Group:
-    """All blocks of one size n, stacked: F0 (k, n, n), F (m, k, n, n), F as a sparse (m, k n^2) matrix."""
-
-    def __init__(self, blocks: Sequence[LmiBlock], m: int) -> None:
-        self.n = blocks[0].F0.shape[0]
-        self.k = len(blocks)
-        self.F0 = np.array([b.F0 for b in blocks], dtype=float)
-        self.F = np.stack([b.F for b in blocks], axis=1)
-        self.m = m
-        # (k, n, m n) layout: S^-1 F_j for all j of block b is one matrix product
-        self.F_rows = np.ascontiguousarray(self.F.transpose(1, 2, 0, 3)).reshape(self.k, self.n, m * self.n)
-        self.flat = self.F.reshape(m, -1)
-        self.sflat = sp.csr_matrix(self.flat)
-        self.sflat_t = sp.csr_matrix(self.flat.T)
-        self.eye = np.broadcast_to(np.eye(self.n), (self.k, self.n, self.n))
-
-    def apply(self, v: Vector) -> Matrix:
-        out: Matrix = self.F0 + self.lin(v)
-        return out
-
-    def schur_terms(self, sinv: Matrix, z: Matrix) -> Matrix:
-        """T with T[j] = S^-1 F_j Z for every variable j, flattened as (m, k n^2) like self.flat."""
-        k, n, m = self.k, self.n, self.m
-        t1 = (sinv @ self.F_rows).reshape(k, n * m, n)  # [b, (p, j), q] = (S^-1 F_j)_pq
-        t = (t1 @ z).reshape(k, n, m, n)  # [b, p, j, r]
-        out: Matrix = np.ascontiguousarray(t.transpose(2, 0, 1, 3)).reshape(m, k * n * n)
-        return out
-
-    def lin(self, v: Vector) -> Matrix:
-        """sum_i v_i F_i (without F0)."""
-        out: Matrix = (self.sflat_t @ v).reshape(self.k, self.n, self.n)
-        return out
-
-    def adjoint(self, x: Matrix) -> Vector:
-        """<F_i, x> for every i."""
-        out: Vector = self.sflat @ x.ravel()
-        return out
-
-
-def _max_steps(sci: Matrix, ds: Matrix, zci: Matrix, dz: Matrix) -> tuple[float, float]:
-    """Largest a_p, a_d with S + a_p dS >= 0 and Z + a_d dZ >= 0 for a group (sci = chol(S)^-1, ...)."""
-    ci = np.concatenate([sci, zci])
-    lam = np.linalg.eigvalsh(ci @ np.concatenate([ds, dz]) @ np.swapaxes(ci, -1, -2))[:, 0]
-    k = sci.shape[0]
-    lp, ld = float(lam[:k].min()), float(lam[k:].min())
-    return (math.inf if lp >= 0.0 else -1.0 / lp), (math.inf if ld >= 0.0 else -1.0 / ld)
-
-
 @dataclass
-class _Iterate:
-    """Per-iteration factors of one group: S^-1, chol(S)^-1, chol(Z)^-1, Z, rp."""
+class MatrixStructure:
+    """The variables v[index] as one matrix X (shape r x c) and how each block depends on X.
 
-    sinv: Matrix
-    sci: Matrix
-    zci: Matrix
-    z: Matrix
-    rp: Matrix
+    X = sum_j v[index[j]] E_j, E_j with ones at the column-major vec positions pos[j, 0] and pos[j, 1]
+    (pos[j, 1] = -1 when there is one). Block b depends on these variables as sum over terms[b] of
+    U X V' + V X' U' (U: n_b x r, V: n_b x c); LmiProblem checks this against the blocks' F.
+    """
 
-
-def _factor(schur: Matrix) -> tuple[Matrix, bool] | None:
-    """Cholesky of the Schur matrix; near a degenerate optimum it becomes singular (condition 1e18+), and
-    a diagonal shift of 1e-14, 1e-12, ... times its mean diagonal keeps the iteration going."""
-    shift = 0.0
-    mean_diag = float(np.mean(np.diag(schur)))
-    for _ in range(6):
-        try:
-            out: tuple[Matrix, bool] = scipy.linalg.cho_factor(schur + shift * np.eye(schur.shape[0]),
-                                                                check_finite=False)
-            return out
-        except np.linalg.LinAlgError:
-            shift = 1e-14 * mean_diag if shift == 0.0 else 100.0 * shift
-    return None
-
-
-def _direction(groups: Sequence[_Group], its: Sequence[_Iterate], cf: tuple[Matrix, bool], base: Vector,
-               rc: Sequence[Matrix]) -> tuple[Vector, list[Matrix], list[Matrix]]:
-    """(dv, dS, dZ) for the complementarity target rc (module docstring)."""
-    m = base.shape[0]
-    rhs = -base
-    for g, r, it in zip(groups, rc, its, strict=True):
-        rhs = rhs + g.adjoint(r @ it.sinv)
-    dv: Vector = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
-    ds, dz = [], []
-    for g, r, it in zip(groups, rc, its, strict=True):
-        d = it.rp + g.lin(dv)
-        gm = (r - it.z @ d) @ it.sinv
-        ds.append(d)
-        dz.append(0.5 * (gm + np.swapaxes(gm, -1, -2)))
-    assert dv.shape == (m,)
-    return dv, ds, dz
-
-
-def _steps(its: Sequence[_Iterate], ds: Sequence[Matrix], dz: Sequence[Matrix], fraction: float) -> tuple[float, float]:
-    ap = ad = math.inf
-    for it, d, e in zip(its, ds, dz, strict=True):
-        p, q = _max_steps(it.sci, d, it.zci, e)
-        ap, ad = min(ap, p), min(ad, q)
-    return min(1.0, fraction * ap), min(1.0, fraction * ad)
+    shape: tuple[int, int]
+    index: NDArray[np.intp]
+    pos: NDArray[np.intp]
+    terms: list[list[tuple[Matrix, Matrix]]]
 
 
 PAD = 2
+_potrf = scipy.linalg.lapack.dpotrf
+_potrs = scipy.linalg.lapack.dpotrs
 DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibility and gap decide)
+
+
+class _Group:
+    """All blocks of one size n (k of them) at [off, off + k n^2) of the flat buffers."""
+
+    def __init__(self, n: int, members: list[int], off: int) -> None:
+        self.n, self.k, self.members = n, len(members), members
+        self.sl = slice(off, off + self.k * n * n)
+        self.shape2 = (2, self.k, n, n)
+        self.shape1 = (self.k, n, n)
+        self.C: Matrix | None = None  # (k, n, T (r + c)) for the matrix variable
+        self.T = 0
+
+
+def _factor(schur: Matrix) -> Matrix | None:
+    """Cholesky factor (upper) of the Schur matrix; near a degenerate optimum it becomes singular (condition
+    1e18+), and a diagonal shift of 1e-14, 1e-12, ... times its mean diagonal keeps the iteration going."""
+    shift = 0.0
+    mean_diag = float(np.mean(np.diag(schur)))
+    eye = np.eye(schur.shape[0])
+    for _ in range(6):
+        c, info = _potrf(schur + shift * eye if shift else schur, lower=0, clean=0)
+        if info == 0:
+            out: Matrix = c
+            return out
+        shift = 1e-14 * mean_diag if shift == 0.0 else 100.0 * shift
+    return None
 
 
 def _pad(b: LmiBlock, n: int) -> LmiBlock:
@@ -176,11 +135,14 @@ def _pad(b: LmiBlock, n: int) -> LmiBlock:
 
 
 class LmiProblem:
-    """(P)/(D) with its blocks grouped by size once; constant terms F0 can be replaced between solves."""
+    """(P)/(D) with its blocks grouped by size once; constant terms F0 can be replaced between solves.
 
-    def __init__(self, q: Vector, blocks: Sequence[LmiBlock]) -> None:
+    structure (optional): a matrix variable whose Schur block is formed from the Kronecker formula of the
+    module docstring; all other variables are treated as dense."""
+
+    def __init__(self, q: Vector, blocks: Sequence[LmiBlock], structure: MatrixStructure | None = None) -> None:
         self.q = np.asarray(q, dtype=float)
-        m = self.q.shape[0]
+        m = self.m = self.q.shape[0]
         # Blocks at most PAD smaller than a larger block are padded to its size with a constant 1 on the new
         # diagonal (the LMI is unchanged), so that fewer, larger stacks go through each numpy call.
         sizes = sorted({b.F0.shape[0] for b in blocks})
@@ -190,27 +152,245 @@ class LmiProblem:
             if bigger:
                 target[n] = max(bigger)
         padded = [_pad(b, target[b.F0.shape[0]]) for b in blocks]
-        gsizes = sorted(set(target.values()))
-        self.groups = [_Group([b for b in padded if b.F0.shape[0] == n], m) for n in gsizes]
-        self.pad = [target[b.F0.shape[0]] - b.F0.shape[0] for b in blocks]
-        # where block i lives: (group index, position in the group)
-        self.where = []
-        for i, b in enumerate(padded):
-            n = b.F0.shape[0]
-            self.where.append((gsizes.index(n), sum(1 for x in padded[:i] if x.F0.shape[0] == n)))
-        self.ntot = float(sum(b.F0.shape[0] for b in padded))
+        self.groups: list[_Group] = []
+        self.where: list[tuple[int, int]] = [(0, 0)] * len(blocks)
+        off = 0
+        for n in sorted(set(target.values())):
+            members = [i for i, b in enumerate(padded) if b.F0.shape[0] == n]
+            g = _Group(n, members, off)
+            for pos, i in enumerate(members):
+                self.where[i] = (len(self.groups), pos)
+            self.groups.append(g)
+            off = g.sl.stop
+        self.N = off
+        self.ntot = float(sum(g.k * g.n for g in self.groups))
+        # flat data: F0 (N,), F (m, N); identity; transpose permutation of each block
+        self.f0 = np.empty(off)
+        self.fd = np.empty((m, off))
+        self.eye = np.empty(off)
+        perm = np.arange(off)
+        for g in self.groups:
+            self.f0[g.sl] = np.array([padded[i].F0 for i in g.members]).ravel()
+            self.fd[:, g.sl] = np.stack([padded[i].F for i in g.members], axis=1).reshape(m, -1)
+            self.eye[g.sl] = np.broadcast_to(np.eye(g.n), g.shape1).ravel()
+            perm[g.sl] = perm[g.sl].reshape(g.shape1).transpose(0, 2, 1).ravel()
+        self.tperm = perm
+        self.start_scale = self.eye.copy()  # S0 = init D, Z0 = init D^-1 (diagonal D, see set_start_scale)
+        self.start_scale_inv = self.eye.copy()
+        self.structure = structure
+        dense = np.ones(m, dtype=bool)
+        if structure is not None:
+            self._setup_structure(structure, blocks, padded)
+            dense[structure.index] = False
+        self.dense = np.flatnonzero(dense)
+        # F of the dense variables per group: (nd, k, n, n)
+        self.fdense = [self.fd[self.dense][:, g.sl].reshape((len(self.dense),) + g.shape1) for g in self.groups]
+
+    def _setup_structure(self, st: MatrixStructure, blocks: Sequence[LmiBlock], padded: Sequence[LmiBlock]) -> None:
+        r, c = st.shape
+        w = r + c
+        for g in self.groups:
+            t = max(len(st.terms[i]) for i in g.members)
+            cmat = np.zeros((g.k, g.n, t * w))  # columns [U_1 V_1 U_2 V_2 ...]
+            for pos, i in enumerate(g.members):
+                nb = blocks[i].F0.shape[0]
+                for s, (u, v) in enumerate(st.terms[i]):
+                    cmat[pos, :nb, s * w:s * w + r] = u
+                    cmat[pos, :nb, s * w + r:(s + 1) * w] = v
+            g.C, g.T = cmat, t
+        # check: the terms reproduce F_j of every structured variable
+        nx = len(st.index)
+        e = np.zeros((nx, r * c + 1))
+        e[np.arange(nx), st.pos[:, 0]] = 1.0
+        e[np.arange(nx), st.pos[:, 1]] += 1.0
+        ex = e[:, :-1].reshape(nx, c, r).transpose(0, 2, 1)  # E_j as r x c matrices (column-major vec)
+        for i, b in enumerate(blocks):
+            f = np.zeros((nx,) + b.F0.shape)
+            for u, v in st.terms[i]:
+                f += u @ ex @ v.T
+            f = f + f.transpose(0, 2, 1)
+            scale = 1.0 + float(np.abs(b.F[st.index]).max())
+            if float(np.abs(f - b.F[st.index]).max()) > 1e-12 * scale:
+                raise ValueError(f"MatrixStructure does not reproduce block {i}")
+        p0 = st.pos[:, 0].copy()
+        p1 = st.pos[:, 1].copy()
+        p1[p1 < 0] = r * c  # a zero row/column of the padded Schur buffer
+        self._p0, self._p1 = p0, p1
+        self._mvec = np.zeros((r * c + 1, r * c + 1))
+        self._ix = np.ix_(st.index, st.index)
+
+    def set_start_scale(self, typical: Sequence[Matrix], floor: float = 1e-2) -> None:
+        """Start from S0 = init D, Z0 = init D^-1 with D = diag(max(|diag F_b(v_typ)|, floor))^(1/2) per block,
+        typical = the blocks at a typical solution: a row scaling of the start (HKM is invariant under
+        congruence scaling, so this is the method applied to the Jacobi-scaled problem)."""
+        for i, b in enumerate(typical):
+            gi, pos = self.where[i]
+            g = self.groups[gi]
+            d = np.ones(g.n)
+            d[:b.shape[0]] = np.sqrt(np.maximum(np.abs(np.diag(b)), floor))
+            self.start_scale[g.sl].reshape(g.shape1)[pos] = np.diag(d)
+            self.start_scale_inv[g.sl].reshape(g.shape1)[pos] = np.diag(1.0 / d)
 
     def set_f0(self, index: int, f0: Matrix) -> None:
         gi, pos = self.where[index]
+        g = self.groups[gi]
         n = f0.shape[0]
-        self.groups[gi].F0[pos, :n, :n] = f0
+        view = self.f0[g.sl].reshape(g.shape1)
+        view[pos, :n, :n] = f0
 
+    # --- the Schur complement ---------------------------------------------------------------------------
+    def schur(self, wz: Matrix) -> Matrix:
+        """M_ij = <F_i, W F_j Z> from wz = (2, N): W = S^-1 and Z as flat buffers."""
+        m = self.m
+        out = np.empty((m, m))
+        nd = len(self.dense)
+        if nd:
+            g_buf = np.empty((nd, self.N))
+            for g, fdg in zip(self.groups, self.fdense, strict=True):
+                blk = wz[:, g.sl].reshape(g.shape2)
+                g_buf[:, g.sl] = (blk[0] @ fdg @ blk[1]).reshape(nd, -1)
+            cols = self.fd @ g_buf.T  # (m, nd)
+            out[:, self.dense] = cols
+            out[self.dense, :] = cols.T
+        st = self.structure
+        if st is not None:
+            r, c = st.shape
+            w = r + c
+            pairs = []  # (2, pairs, w, w): [U_s V_s]' {W, Z} [U_t V_t] for every block and pair of its terms
+            for g in self.groups:
+                assert g.C is not None
+                pm = np.swapaxes(g.C, -1, -2) @ (wz[:, g.sl].reshape(g.shape2) @ g.C)  # (2, k, T w, T w)
+                if g.T > 1:
+                    t = g.T
+                    pm = pm.reshape(2, g.k, t, w, t, w).transpose(0, 1, 2, 4, 3, 5).reshape(2, g.k * t * t, w, w)
+                pairs.append(pm)
+            pq = np.concatenate(pairs, axis=1) if len(pairs) > 1 else pairs[0]
+            # P1 = sum kron(V'ZV, U'WU) + kron(V'WV, U'ZU); P2 = sum [kron(V'ZU, U'WV) + kron(V'WU, U'ZV)] K
+            p1 = (pq[::-1, :, r:, r:].reshape(-1, c * c).T @ pq[:, :, :r, :r].reshape(-1, r * r))
+            p2 = (pq[::-1, :, r:, :r].reshape(-1, c * r).T @ pq[:, :, :r, r:].reshape(-1, r * c))
+            mv = self._mvec
+            np.add(p1.reshape(c, c, r, r).transpose(0, 2, 1, 3).reshape(r * c, r * c),
+                   p2.reshape(c, r, r, c).transpose(0, 2, 3, 1).reshape(r * c, r * c), out=mv[:-1, :-1])
+            rr = mv[:, self._p0] + mv[:, self._p1]
+            out[self._ix] = rr[self._p0] + rr[self._p1]
+        return out
+
+    def schur_dense(self, wz: Matrix) -> Matrix:
+        """The same matrix by the dense formula (for checks)."""
+        g_buf = np.empty((self.m, self.N))
+        for g in self.groups:
+            blk = wz[:, g.sl].reshape(g.shape2)
+            f = self.fd[:, g.sl].reshape((self.m,) + g.shape1)
+            g_buf[:, g.sl] = (blk[0] @ f @ blk[1]).reshape(self.m, -1)
+        out: Matrix = self.fd @ g_buf.T
+        return out
+
+    # --- the solve --------------------------------------------------------------------------------------
     def solve(self, tol: float = 1e-9, max_iter: int = 60, step_fraction: float = 0.95,
               time_limit_s: float | None = None, init: float = 3.0, warm: WarmPoint | None = None,
-              warm_mu: float = 0.0) -> IpmResult:
+              warm_mu: float = 0.0, log: list[tuple[float, ...]] | None = None) -> IpmResult:
         """Solve from S = Z = init I, v = 0, or from `warm` (an earlier iterate). With warm_mu > 0 the result
-        carries the first iterate with mu <= warm_mu * mu_0, a well-centred start for a nearby problem."""
-        return _solve(self.q, self.groups, self.ntot, tol, max_iter, step_fraction, time_limit_s, init, warm, warm_mu)
+        carries the first iterate with mu <= warm_mu * mu_0, a well-centred start for a nearby problem.
+        log: if given, (mu, pres, dres, gap, step_p, step_d) of every iteration is appended.
+
+        Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed."""
+        t_start = time.perf_counter()
+        q, fd, f0, groups, tperm = self.q, self.fd, self.f0, self.groups, self.tperm
+        m, nbuf, ntot = self.m, self.N, self.ntot
+        if warm is None:
+            v = np.zeros(m)
+            sz = np.stack([init * self.start_scale, init * self.start_scale_inv])
+        else:
+            v = warm.v.copy()
+            sz = np.stack([warm.S, warm.Z])
+        mu0 = math.nan
+        captured: WarmPoint | None = None
+        f0n = 1.0 + float(np.linalg.norm(f0))
+        qn = 1.0 + float(np.linalg.norm(q))
+        status, n_iter = "max_iter", 0
+        pobj = dobj = pres = dres = math.nan
+        wz = np.empty((2, nbuf))  # [S^-1, Z]
+        ci = [np.empty(g.shape2) for g in groups]  # [chol(S)^-1, chol(Z)^-1] per group
+        d = np.empty((2, nbuf))  # [dS, dZ]
+        tmp = np.empty(nbuf)
+        steps = np.empty((2, 1))
+
+        def wprod(a: Matrix, b: Matrix) -> Matrix:
+            """Flat buffer of A_b B_b W_b for every block (a, b flat)."""
+            for g in groups:
+                tmp[g.sl] = (a[g.sl].reshape(g.shape1) @ b[g.sl].reshape(g.shape1)
+                             @ wz[0, g.sl].reshape(g.shape1)).ravel()
+            return tmp
+
+        def max_steps(fraction: float) -> tuple[float, float]:
+            lam = np.array([np.linalg.eigvalsh(c @ d[:, g.sl].reshape(g.shape2) @ np.swapaxes(c, -1, -2))[..., 0]
+                            .min(axis=1) for g, c in zip(groups, ci, strict=True)]).min(axis=0)
+            return (min(1.0, fraction / -lam[0]) if lam[0] < 0 else 1.0), (min(1.0, fraction / -lam[1])
+                                                                            if lam[1] < 0 else 1.0)
+
+        while n_iter < max_iter:
+            n_iter += 1
+            s, z = sz[0], sz[1]
+            rp = f0 + v @ fd - s
+            fz = fd @ z
+            rd = q - fz
+            mu = float(s @ z) / ntot
+            if n_iter == 1:
+                mu0 = mu
+            if warm_mu > 0 and captured is None and mu <= warm_mu * mu0:
+                captured = WarmPoint(v.copy(), s.copy(), z.copy())
+            pobj = float(q @ v)
+            dobj = -float(f0 @ z)
+            pres = float(np.linalg.norm(rp)) / f0n
+            dres = float(np.linalg.norm(rd)) / qn
+            gap = abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj))
+            if gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol:
+                status = "optimal"
+                break
+            if time_limit_s is not None and time.perf_counter() - t_start > time_limit_s:
+                status = "timeout"
+                break
+            try:
+                for g, c in zip(groups, ci, strict=True):
+                    c[...] = np.linalg.inv(np.linalg.cholesky(sz[:, g.sl].reshape(g.shape2)))
+                    wz[0, g.sl] = (np.swapaxes(c[0], -1, -2) @ c[0]).ravel()
+            except np.linalg.LinAlgError:
+                status = "numerical_error"
+                break
+            wz[1] = z
+            schur = self.schur(wz)
+            schur = 0.5 * (schur + schur.T)
+            cf = _factor(schur)
+            if cf is None:
+                status = "numerical_error"
+                break
+            sinv = wz[0]
+            base = rd + fd @ wprod(z, rp)
+            # predictor: Rc = -ZS, Rc W = -Z
+            dv = _potrs(cf, -base - fz, lower=0)[0]
+            d[0] = rp + dv @ fd
+            zdw = wprod(z, d[0])
+            d[1] = -z - 0.5 * (zdw + zdw[tperm])
+            apa, ada = max_steps(step_fraction)
+            mu_aff = float((s + apa * d[0]) @ (z + ada * d[1])) / ntot
+            sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
+            # corrector: Rc W = sigma mu W - Z - dZa dSa W
+            e = wprod(d[1], d[0]).copy()
+            dv = _potrs(cf, -base + fd @ (sigma * mu * sinv - z - e), lower=0)[0]
+            d[0] = rp + dv @ fd
+            e += wprod(z, d[0])
+            d[1] = sigma * mu * sinv - z - 0.5 * (e + e[tperm])
+            ap, ad = max_steps(step_fraction)
+            if log is not None:
+                log.append((mu, pres, dres, gap, ap, ad, apa, ada, sigma))
+            v = v + ap * dv
+            steps[0, 0], steps[1, 0] = ap, ad
+            sz += steps * d
+            if not np.all(np.isfinite(v)):
+                status = "numerical_error"
+                break
+        return IpmResult(v=v, status=status, iterations=n_iter, pobj=pobj, dobj=dobj, pres=pres, dres=dres,
+                         warm=captured)
 
 
 def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter: int = 60,
@@ -220,83 +400,3 @@ def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter
     Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed.
     """
     return LmiProblem(q, blocks).solve(tol, max_iter, step_fraction, time_limit_s, init)
-
-
-def _solve(q: Vector, groups: Sequence[_Group], ntot: float, tol: float, max_iter: int, step_fraction: float,
-           time_limit_s: float | None, init: float, warm: WarmPoint | None = None, warm_mu: float = 0.0) -> IpmResult:
-    t_start = time.perf_counter()
-    m = q.shape[0]
-    if warm is None:
-        v = np.zeros(m)
-        s_mat = [init * g.eye for g in groups]
-        z_mat = [init * g.eye for g in groups]
-    else:
-        v, s_mat, z_mat = warm.v.copy(), [x.copy() for x in warm.S], [x.copy() for x in warm.Z]
-    mu0 = math.nan
-    captured: WarmPoint | None = None
-    f0n = 1.0 + math.sqrt(sum(float(np.sum(g.F0**2)) for g in groups))
-    qn = 1.0 + float(np.linalg.norm(q))
-    status, n_iter = "max_iter", 0
-    pobj = dobj = pres = dres = math.nan
-    while n_iter < max_iter:
-        n_iter += 1
-        rp = [g.apply(v) - s for g, s in zip(groups, s_mat, strict=True)]
-        rd = q.copy()
-        for g, z in zip(groups, z_mat, strict=True):
-            rd -= g.adjoint(z)
-        mu = sum(float(np.sum(s * z)) for s, z in zip(s_mat, z_mat, strict=True)) / ntot
-        if n_iter == 1:
-            mu0 = mu
-        if warm_mu > 0 and captured is None and mu <= warm_mu * mu0:
-            captured = WarmPoint(v.copy(), [x.copy() for x in s_mat], [x.copy() for x in z_mat])
-        pobj = float(q @ v)
-        dobj = -sum(float(np.sum(g.F0 * z)) for g, z in zip(groups, z_mat, strict=True))
-        pres = math.sqrt(sum(float(np.sum(r**2)) for r in rp)) / f0n
-        dres = float(np.linalg.norm(rd)) / qn
-        gap = abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj))
-        if gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol:
-            status = "optimal"
-            break
-        if time_limit_s is not None and time.perf_counter() - t_start > time_limit_s:
-            status = "timeout"
-            break
-        try:
-            its = []
-            for s, z, r in zip(s_mat, z_mat, rp, strict=True):
-                k = s.shape[0]
-                ci = np.linalg.inv(np.linalg.cholesky(np.concatenate([s, z])))
-                sci = ci[:k]
-                its.append(_Iterate(np.swapaxes(sci, -1, -2) @ sci, sci, ci[k:], z, r))
-        except np.linalg.LinAlgError:
-            status = "numerical_error"
-            break
-        schur = np.zeros((m, m))
-        base = rd.copy()
-        for g, it in zip(groups, its, strict=True):
-            t = g.schur_terms(it.sinv, it.z) if g.k > 1 else (it.sinv @ g.F @ it.z).reshape(m, -1)
-            schur += g.sflat @ t.T
-            base += g.adjoint(it.z @ it.rp @ it.sinv)
-        schur = 0.5 * (schur + schur.T)
-        cf = _factor(schur)
-        if cf is None:
-            status = "numerical_error"
-            break
-        zs = [z @ s for z, s in zip(z_mat, s_mat, strict=True)]
-        _, dsa, dza = _direction(groups, its, cf, base, [-x for x in zs])
-        apa, ada = _steps(its, dsa, dza, step_fraction)
-        mu_aff = sum(float(np.sum((s + apa * d) * (z + ada * e)))
-                     for s, d, z, e in zip(s_mat, dsa, z_mat, dza, strict=True)) / ntot
-        sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
-        rc = [sigma * mu * g.eye - x - e @ d for g, x, e, d in zip(groups, zs, dza, dsa, strict=True)]
-        dv, ds, dz = _direction(groups, its, cf, base, rc)
-        ap, ad = _steps(its, ds, dz, step_fraction)
-        v = v + ap * dv
-        s_mat = [s + ap * d for s, d in zip(s_mat, ds, strict=True)]
-        s_mat = [0.5 * (s + np.swapaxes(s, -1, -2)) for s in s_mat]
-        z_mat = [z + ad * d for z, d in zip(z_mat, dz, strict=True)]
-        z_mat = [0.5 * (z + np.swapaxes(z, -1, -2)) for z in z_mat]
-        if not np.all(np.isfinite(v)):
-            status = "numerical_error"
-            break
-    return IpmResult(v=v, status=status, iterations=n_iter, pobj=pobj, dobj=dobj, pres=pres, dres=dres,
-                     warm=captured)

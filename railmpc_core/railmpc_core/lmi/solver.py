@@ -198,6 +198,11 @@ class LmiMpcSolver:
             self._backend = make_backend(self.config.backend, self.formulation)
             if self.config.time_limit_s is not None and hasattr(self._backend, "time_limit_s"):
                 self._backend.time_limit_s = self.config.time_limit_s
+            if hasattr(self._backend, "set_typical"):
+                # the oracle point at alpha^2 = c (typical size): P = X, F = F_inf, Q = c X^-1
+                form, c = self.formulation, self.scaling.c
+                q = np.asarray(c * np.linalg.inv(self.oracle.X), dtype=np.float64)
+                self._backend.set_typical(form.v_from(*form.scaled_from_physical(c, q, self.oracle.F @ q)))
         return self._backend
 
     def _rest_gain(self) -> Matrix:
