@@ -12,7 +12,8 @@
 
 The watchdog is a thread of its own (so it still runs when the control loop hangs in Python code): when
 no fresh command came for `watchdog_timeout` seconds of wall time, it writes zero force once (a
-*safety* write, stamp SAFETY_STAMP) and counts a trip; the next fresh command then slews up from zero.
+*safety* write, stamp SAFETY_STAMP) and counts a trip; the next fresh command then slews up from zero
+(in real time; in lock-step the sim never applies a safety zero, so the slew reference stays put).
 The emergency stop (`engage_estop`) writes zero at once and latches until `reset_estop`.
 """
 
@@ -53,8 +54,12 @@ class SafeActuator:
         limits: SafetyLimits,
         logger: Any = None,
         clock: Callable[[], float] = time.monotonic,
+        safety_zero_applied: bool = True,
     ) -> None:
         limits.check()
+        # False in lock-step: the lock-step sim never applies a safety zero (it waits for the step's command),
+        # so the slew reference stays the last command and the data do not depend on wall time.
+        self.safety_zero_applied = safety_zero_applied
         self.driver = driver
         self.limits = limits
         self.logger = logger
@@ -133,7 +138,8 @@ class SafeActuator:
         return out
 
     def _safety_zero(self) -> None:
-        self.prev_out = ZERO.copy()
+        if self.safety_zero_applied:
+            self.prev_out = ZERO.copy()
         self.driver.write_forces(SAFETY_STAMP, ZERO.copy())
 
     # ---- emergency stop --------------------------------------------------------------------------

@@ -11,7 +11,8 @@ Modes (parameter ``mode``):
   same data on any machine. If it has waited RESEND_PERIOD it re-publishes m[k] and the step message (a
   best-effort sample may have been lost); if no command arrives within ``lockstep_command_timeout`` it
   applies zero force for that step and counts a late command.
-- ``realtime``: a 1 kHz wall-clock loop in its own thread. At tick k it applies the newest command it
+- ``realtime``: a 1 kHz wall-clock loop (waiting for each deadline in the hot loop, so commands are taken
+  the moment they arrive, on the same thread). At tick k it applies the newest command it
   holds (late when that command does not answer m[k-1]), zero force when the newest command is older
   than ``command_timeout`` (the actuator-side watchdog: a dead controller cannot leave a force applied),
   then publishes m[k]. Sensor-to-command latency is measured per step (receive time of the first command
@@ -148,7 +149,7 @@ class SimNode(Node):
         self.track_buf: dict[int, np.ndarray] = {}
         self.cmd_for_k: np.ndarray | None = None  # lockstep: the command stamped t_k
         self.newest: tuple[int, np.ndarray, float] | None = None  # realtime: (stamp, forces, receive time)
-        self.lock = threading.RLock()  # the hot loop, the executor thread (timers) and the 1 kHz thread
+        self.lock = threading.RLock()  # the hot loop / 1 kHz thread and the executor thread (timers)
         self.rejections = Rejections(self.get_logger())
         self.cmd_guard = StampGuard(c.ACTUATOR_TOPIC)
 
@@ -171,7 +172,7 @@ class SimNode(Node):
             self.create_timer(c.RESEND_PERIOD / 2, self.on_lockstep_timer)
             self.publish_step()
         else:
-            sys.setswitchinterval(0.0002)  # the 1 kHz thread gets the GIL back promptly
+            sys.setswitchinterval(0.0002)  # the 1 kHz thread gets the GIL back promptly from the executor's
             if p["realtime_priority"] > 0:
                 set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
 
@@ -303,13 +304,15 @@ class SimNode(Node):
 
     def run(self, executor: Executor) -> None:
         """The process's loop (called by run_node): this thread runs the hot loop (commands and track
-        samples, taken as soon as they arrive); the executor (parameters, timers, /diagnostics) spins in a
-        thread of its own; in realtime the 1 kHz loop is a third thread sleeping to each deadline."""
+        samples, taken as soon as they arrive) and, in realtime, the 1 kHz ticks between them (it waits in
+        the hot loop until each deadline); the executor (parameters, timers, /diagnostics) spins in a thread
+        of its own."""
         thread = spin_in_thread(executor)
         try:
             if self.mode == "realtime":
-                threading.Thread(target=self.realtime_main, name="sim-1kHz", daemon=True).start()
-            self.hot.spin()
+                self.realtime_main()
+            else:
+                self.hot.spin()
             if self.mode == "realtime":  # let the last /diagnostics out
                 time.sleep(0.3)
         finally:
@@ -317,6 +320,12 @@ class SimNode(Node):
 
     def close(self) -> None:
         self.hot.destroy()
+
+    def wait(self, seconds: float) -> None:
+        """Wait `seconds`, taking the hot loop's messages (commands, track samples) as they come."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0 and rclpy.ok():
+            self.hot.spin_once(left)
 
     def realtime_main(self) -> None:
         try:
@@ -335,10 +344,10 @@ class SimNode(Node):
                 and self.sub_track.get_publisher_count() > 0
             )
             if connected and 0 in self.track_buf:
-                time.sleep(0.5)  # let the reverse direction of discovery settle
+                self.wait(0.5)  # let the reverse direction of discovery settle
                 return True
             self.pub_step.publish(encode_step(0, self.mode))
-            time.sleep(0.05)
+            self.wait(0.05)
         self.get_logger().error("realtime: graph did not connect within start_timeout")
         return False
 
@@ -351,7 +360,7 @@ class SimNode(Node):
             deadline = t0 + k * dt
             now = time.monotonic()
             if now < deadline:
-                time.sleep(deadline - now)
+                self.wait(deadline - now)
             elif now > deadline + dt:
                 self.counters["sim_overruns"] += 1
             if stop_requested() or not rclpy.ok():

@@ -1,0 +1,87 @@
+"""The safety layer every driver sits behind (no ROS needed: the null driver)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from controller_node.drivers.null import NullDriver
+from controller_node.safety import SAFETY_STAMP, SafeActuator, SafetyLimits
+
+MS = 1_000_000
+
+
+def make(**limits: float) -> tuple[SafeActuator, NullDriver]:
+    driver = NullDriver()
+    safe = SafeActuator(driver, SafetyLimits(**{"max_force": 1000.0, "max_slew_rate": 1e6, **limits}))
+    return safe, driver
+
+
+def test_values_inside_the_limits_pass_to_the_bit() -> None:
+    safe, driver = make(max_slew_rate=1e9)
+    for k, u in enumerate([[0.1, -0.2], [1e-300, 999.9], [123.456789012345, -876.54321]]):
+        out = safe.command(k * MS, np.array(u))
+        assert out.tolist() == u and driver.last is not None and driver.last[1].tolist() == u
+    assert safe.counters["clamped"] == safe.counters["slew_limited"] == 0
+
+
+def test_clamp_and_slew() -> None:
+    safe, driver = make(max_slew_rate=2e5)  # 200 N per ms
+    assert safe.command(0, [5000.0, -5000.0]).tolist() == [1000.0, -1000.0]  # first command: clamp only
+    assert safe.command(1 * MS, [0.0, 0.0]).tolist() == [800.0, -800.0]  # 200 N in 1 ms
+    assert safe.command(3 * MS, [0.0, 0.0]).tolist() == [400.0, -400.0]  # 400 N in 2 ms
+    assert safe.counters["clamped"] == 1 and safe.counters["slew_limited"] == 2
+
+
+def test_repeated_stamp_resends_the_same_output() -> None:
+    safe, driver = make(max_slew_rate=2e5)
+    safe.command(0, [0.0, 0.0])
+    first = safe.command(1 * MS, [900.0, 0.0])
+    again = safe.command(1 * MS, [900.0, 0.0])
+    assert first.tolist() == again.tolist() == [200.0, 0.0] and safe.counters["repeats"] == 1
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [1.0], [1.0, 2.0, 3.0]])
+def test_bad_controller_output_never_reaches_the_driver(bad: list[float]) -> None:
+    safe, driver = make()
+    assert safe.command(0, bad).tolist() == [0.0, 0.0]
+    assert driver.last is not None and driver.last[1].tolist() == [0.0, 0.0] and safe.counters["refused"] == 1
+
+
+def test_estop_latches_until_reset() -> None:
+    safe, driver = make()
+    safe.command(0, [500.0, 500.0])
+    safe.engage_estop()
+    assert driver.last is not None and driver.last[0] == SAFETY_STAMP and not driver.last[1].any()
+    assert not safe.command(1 * MS, [500.0, 500.0]).any()
+    safe.reset_estop()
+    assert safe.command(2 * MS, [500.0, 500.0]).tolist() == [500.0, 500.0]
+
+
+def test_watchdog_zeroes_once_within_its_timeout() -> None:
+    safe, driver = make(watchdog_timeout=0.01)
+    safe.start()
+    try:
+        safe.command(0, [300.0, 300.0])
+        t0 = time.monotonic()
+        while safe.counters["watchdog_trips"] == 0 and time.monotonic() - t0 < 1.0:
+            time.sleep(0.0005)
+        elapsed = time.monotonic() - t0
+        assert driver.last is not None and driver.last[0] == SAFETY_STAMP and not driver.last[1].any()
+        assert 0.009 <= elapsed <= 0.015, f"tripped after {1e3 * elapsed:.1f} ms"
+        time.sleep(0.05)
+        assert safe.counters["watchdog_trips"] == 1, "one zero per stall"
+        safe.command(1 * MS, [300.0, 300.0])  # the loop is back
+        assert driver.last[1].tolist() == [300.0, 300.0] and not safe.tripped
+    finally:
+        safe.stop()
+
+
+def test_limits_are_validated() -> None:
+    with pytest.raises(ValueError, match="max_force"):
+        SafeActuator(NullDriver(), SafetyLimits(max_force=-1.0))
+    safe, _ = make()
+    with pytest.raises(ValueError, match="watchdog_timeout"):
+        safe.set_limits(watchdog_timeout=float("nan"))
+    assert safe.limits.watchdog_timeout == 0.01
