@@ -146,6 +146,9 @@ class ControllerNode(Node):
             while rclpy.ok():
                 time.sleep(0.05)
             return
+        if self.steps == 0 and self.p["realtime_priority"] > 0:  # again: DDS may have started threads since
+            set_realtime_priority(int(self.p["realtime_priority"]), self.get_logger())
+            t0 = time.perf_counter()
         u = self.controller.step(meas.values)
         self.safety.command(meas.stamp_ns, u)
         self.steps += 1

@@ -345,6 +345,8 @@ class SimNode(Node):
             )
             if connected and 0 in self.track_buf:
                 self.wait(0.5)  # let the reverse direction of discovery settle
+                if self.p["realtime_priority"] > 0:  # again: DDS may have started threads since
+                    set_realtime_priority(int(self.p["realtime_priority"]), self.get_logger())
                 return True
             self.pub_step.publish(encode_step(0, self.mode))
             self.wait(0.05)
