@@ -111,15 +111,19 @@ class _Group:
 def _factor(schur: Matrix) -> Matrix | None:
     """Cholesky factor (upper) of the Schur matrix; near a degenerate optimum it becomes singular (condition
     1e18+), and a diagonal shift of 1e-14, 1e-12, ... times its mean diagonal keeps the iteration going."""
-    shift = 0.0
+    c, info = _potrf(schur, lower=0, clean=0)
+    if info == 0:
+        out: Matrix = c
+        return out
     mean_diag = float(np.mean(np.diag(schur)))
     eye = np.eye(schur.shape[0])
-    for _ in range(6):
-        c, info = _potrf(schur + shift * eye if shift else schur, lower=0, clean=0)
+    shift = 1e-14 * mean_diag
+    for _ in range(5):
+        c, info = _potrf(schur + shift * eye, lower=0, clean=0)
         if info == 0:
-            out: Matrix = c
+            out = c
             return out
-        shift = 1e-14 * mean_diag if shift == 0.0 else 100.0 * shift
+        shift *= 100.0
     return None
 
 
@@ -310,83 +314,102 @@ class LmiProblem:
         status, n_iter = "max_iter", 0
         pobj = dobj = pres = dres = math.nan
         wz = np.empty((2, nbuf))  # [S^-1, Z]
-        ci = [np.empty(g.shape2) for g in groups]  # [chol(S)^-1, chol(Z)^-1] per group
         d = np.empty((2, nbuf))  # [dS, dZ]
         tmp = np.empty(nbuf)
         steps = np.empty((2, 1))
+        # per-group views of the flat buffers (created once; the buffers are updated in place)
+        sz4 = [sz[:, g.sl].reshape(g.shape2) for g in groups]
+        d4 = [d[:, g.sl].reshape(g.shape2) for g in groups]
+        w3 = [wz[0, g.sl].reshape(g.shape1) for g in groups]
+        t3 = [tmp[g.sl].reshape(g.shape1) for g in groups]
+        z3 = [x[1] for x in sz4]
+        ci: list[Matrix] = [np.empty(g.shape2) for g in groups]  # [chol(S)^-1, chol(Z)^-1] per group
 
-        def wprod(a: Matrix, b: Matrix) -> Matrix:
-            """Flat buffer of A_b B_b W_b for every block (a, b flat)."""
-            for g in groups:
-                tmp[g.sl] = (a[g.sl].reshape(g.shape1) @ b[g.sl].reshape(g.shape1)
-                             @ wz[0, g.sl].reshape(g.shape1)).ravel()
+        def wprod(a3: Sequence[Matrix], b3: Sequence[Matrix]) -> Matrix:
+            """Flat buffer of A_b B_b W_b for every block."""
+            for a, b, w, t in zip(a3, b3, w3, t3, strict=True):
+                np.matmul(a @ b, w, out=t)
             return tmp
 
         def max_steps(fraction: float) -> tuple[float, float]:
-            lam = np.array([np.linalg.eigvalsh(c @ d[:, g.sl].reshape(g.shape2) @ np.swapaxes(c, -1, -2))[..., 0]
-                            .min(axis=1) for g, c in zip(groups, ci, strict=True)]).min(axis=0)
-            return (min(1.0, fraction / -lam[0]) if lam[0] < 0 else 1.0), (min(1.0, fraction / -lam[1])
-                                                                            if lam[1] < 0 else 1.0)
+            """Step lengths (fraction of the largest, at most 1) keeping S and Z positive definite."""
+            lam: Vector | None = None
+            for c, dd in zip(ci, d4, strict=True):
+                lg = np.linalg.eigvalsh(c @ dd @ np.swapaxes(c, -1, -2))[..., 0].min(axis=1)
+                lam = lg if lam is None else np.minimum(lam, lg)
+            assert lam is not None
+            lp, ld = float(lam[0]), float(lam[1])
+            return (min(1.0, fraction / -lp) if lp < 0 else 1.0), (min(1.0, fraction / -ld) if ld < 0 else 1.0)
 
+        s, z = sz[0], sz[1]
+        rp = f0 + v @ fd - s  # updated as rp (1 - a_p), rd (1 - a_d) (exact for the Newton step); recomputed
+        rd = q - fd @ z  # before declaring convergence
+        exact = True
         while n_iter < max_iter:
-            n_iter += 1
-            s, z = sz[0], sz[1]
-            rp = f0 + v @ fd - s
-            fz = fd @ z
-            rd = q - fz
             mu = float(s @ z) / ntot
-            if n_iter == 1:
+            if n_iter == 0:
                 mu0 = mu
+            n_iter += 1
             if warm_mu > 0 and captured is None and mu <= warm_mu * mu0:
                 captured = WarmPoint(v.copy(), s.copy(), z.copy())
             pobj = float(q @ v)
             dobj = -float(f0 @ z)
-            pres = float(np.linalg.norm(rp)) / f0n
-            dres = float(np.linalg.norm(rd)) / qn
+            pres = math.sqrt(float(rp @ rp)) / f0n
+            dres = math.sqrt(float(rd @ rd)) / qn
             gap = abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj))
             if gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol:
-                status = "optimal"
-                break
+                if exact:
+                    status = "optimal"
+                    break
+                rp = f0 + v @ fd - s
+                rd = q - fd @ z
+                exact = True
+                n_iter -= 1
+                continue
+            exact = False
             if time_limit_s is not None and time.perf_counter() - t_start > time_limit_s:
                 status = "timeout"
                 break
             try:
-                for g, c in zip(groups, ci, strict=True):
-                    c[...] = np.linalg.inv(np.linalg.cholesky(sz[:, g.sl].reshape(g.shape2)))
-                    wz[0, g.sl] = (np.swapaxes(c[0], -1, -2) @ c[0]).ravel()
+                for i, x in enumerate(sz4):
+                    c = ci[i] = np.linalg.inv(np.linalg.cholesky(x))
+                    np.matmul(np.swapaxes(c[0], -1, -2), c[0], out=w3[i])
             except np.linalg.LinAlgError:
                 status = "numerical_error"
                 break
             wz[1] = z
             schur = self.schur(wz)
-            schur = 0.5 * (schur + schur.T)
             cf = _factor(schur)
             if cf is None:
                 status = "numerical_error"
                 break
             sinv = wz[0]
-            base = rd + fd @ wprod(z, rp)
+            fz = q - rd
+            zrw = fd @ wprod(z3, [rp[g.sl].reshape(g.shape1) for g in groups])
             # predictor: Rc = -ZS, Rc W = -Z
-            dv = _potrs(cf, -base - fz, lower=0)[0]
+            dv = _potrs(cf, -rd - zrw - fz, lower=0)[0]
             d[0] = rp + dv @ fd
-            zdw = wprod(z, d[0])
+            zdw = wprod(z3, [x[0] for x in d4])
             d[1] = -z - 0.5 * (zdw + zdw[tperm])
             apa, ada = max_steps(step_fraction)
             mu_aff = float((s + apa * d[0]) @ (z + ada * d[1])) / ntot
             sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
             # corrector: Rc W = sigma mu W - Z - dZa dSa W
-            e = wprod(d[1], d[0]).copy()
-            dv = _potrs(cf, -base + fd @ (sigma * mu * sinv - z - e), lower=0)[0]
+            e = wprod([x[1] for x in d4], [x[0] for x in d4]).copy()
+            smw = sigma * mu * sinv - z
+            dv = _potrs(cf, fd @ (smw - e) - rd - zrw, lower=0)[0]
             d[0] = rp + dv @ fd
-            e += wprod(z, d[0])
-            d[1] = sigma * mu * sinv - z - 0.5 * (e + e[tperm])
+            e += wprod(z3, [x[0] for x in d4])
+            d[1] = smw - 0.5 * (e + e[tperm])
             ap, ad = max_steps(step_fraction)
             if log is not None:
                 log.append((mu, pres, dres, gap, ap, ad, apa, ada, sigma))
             v = v + ap * dv
             steps[0, 0], steps[1, 0] = ap, ad
             sz += steps * d
-            if not np.all(np.isfinite(v)):
+            rp *= 1.0 - ap
+            rd *= 1.0 - ad
+            if not math.isfinite(float(v @ v)):
                 status = "numerical_error"
                 break
         return IpmResult(v=v, status=status, iterations=n_iter, pobj=pobj, dobj=dobj, pres=pres, dres=dres,
