@@ -1,6 +1,6 @@
 """Recorder benchmark: cost per message of the MCAP writer, and a loss-free 1 kHz recording of every topic.
 
-    python bench/bench_recorder.py [--duration 20] [--rate 1000] [--domain 151] [--json]
+    python bench/bench_recorder.py [--duration 20] [--rate 1000] [--domain 151] [--up N] [--json]
 
 1. writer: `McapWriter.write` of pre-serialised CDR (a 15-value JointState, as /railmpc/vehicle carries)
    in a loop, no ROS: microseconds per message, including chunk flushes.
@@ -10,7 +10,13 @@
    recorded per topic (loss = difference), the recorder's CPU time per message (utime + stime from
    /proc over the run, divided by messages recorded) and its share of one core.
 
-Both processes keep DDS on loopback in their own ROS_DOMAIN_ID.
+3. `--stress N`: the graph benchmark (8 s) with four extra CPU-bound processes and the recorder at nice 5,
+   N times without and with the recorder's Fast DDS profile (recorder/fastdds_localhost.xml): lost messages.
+4. `--up N`: N five-second `railmpc up --controller skyhook` runs per mode (lock-step, realtime) without
+   and with the recorder: steps/s, and per recorded topic the first recorded sample k and the samples
+   missing after it (the start race and losses of docs/recorder.md).
+
+All processes keep DDS on loopback in their own ROS_DOMAIN_ID.
 """
 
 from __future__ import annotations
@@ -124,13 +130,32 @@ def publisher(duration: float, rate: float) -> int:
     return 0
 
 
-def bench_graph(duration: float, rate: float, domain: int) -> dict[str, object]:
+def _nice_script(tmp: str, nice: int) -> Path:
+    """A tiny executable that runs the recorder under `nice` (start_recorder takes one executable path)."""
+    script = Path(tmp) / "nice-record"
+    script.write_text(f'#!/bin/sh\nexec nice -n {nice} {sys.executable} -m recorder.record_node "$@"\n')
+    script.chmod(0o755)
+    return script
+
+
+def bench_graph(
+    duration: float, rate: float, domain: int, nice: int = 0, busy: int = 0, dds_profile: bool = True
+) -> dict[str, object]:
+    """The graph benchmark; `busy` extra CPU-bound processes and the recorder at niceness `nice` stress it."""
     from recorder.control import start_recorder
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain))
     env["AMENT_PREFIX_PATH"] = os.pathsep.join([sys.prefix, *filter(None, env.get("AMENT_PREFIX_PATH", "").split(":"))])
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
+    extra = [] if dds_profile else ["--no-dds-profile"]
     with tempfile.TemporaryDirectory() as tmp:
-        rec = start_recorder(tmp, env=env)
+        try:
+            executable = _nice_script(tmp, nice) if nice else None
+            rec = start_recorder(tmp, env=env, extra_args=extra, executable=executable)
+        except BaseException:
+            for h in hogs:
+                h.kill()
+            raise
         cpu0 = cpu_seconds(rec.process.pid)
         wall0 = time.monotonic()
         pub = subprocess.run(
@@ -143,6 +168,8 @@ def bench_graph(duration: float, rate: float, domain: int) -> dict[str, object]:
         cpu1 = cpu_seconds(rec.process.pid)
         wall1 = time.monotonic()
         result = rec.stop()
+        for h in hogs:
+            h.kill()
         if pub.returncode != 0:
             raise SystemExit(f"publisher failed: {pub.stderr}")
         published = json.loads(pub.stdout.strip().splitlines()[-1])
@@ -162,6 +189,43 @@ def bench_graph(duration: float, rate: float, domain: int) -> dict[str, object]:
     }
 
 
+def up_trial(mode: str, domain: int, duration: float, record: bool) -> dict[str, object]:
+    """One `railmpc up --controller skyhook` run, recorded or not: steps/s and, when recorded, per topic the
+    first recorded sample and the samples missing after it."""
+    from recorder.analyse import decode_messages, read_log
+    from recorder.control import start_recorder
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain))
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join([sys.prefix, *filter(None, env.get("AMENT_PREFIX_PATH", "").split(":"))])
+    cmd = [sys.executable, "-m", "railmpc_core.cli.main", "up", "--controller", "skyhook", "--mode", mode]
+    cmd += ["--duration", str(duration), "--domain-id", str(domain), "--json"]
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = start_recorder(tmp, env=env) if record else None
+        up = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120 + 20 * duration)
+        result = rec.stop() if rec is not None else None
+        if up.returncode != 0:
+            raise SystemExit(f"railmpc up failed: {up.stderr[-500:]}")
+        summary = json.loads(up.stdout)
+        out: dict[str, object] = {"mode": mode, "recorded": record, "steps_per_s": summary["steps_per_s"]}
+        out["load"] = os.getloadavg()[0]
+        if result is not None:
+            contents = read_log(result.path)
+            for topic in ("/railmpc/vehicle", "/railmpc/actuator", "/railmpc/track"):
+                ks = sorted(
+                    {
+                        (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // 10**6
+                        for _, m in decode_messages(contents, topic)
+                    }
+                )
+                missing = sum(b - a - 1 for a, b in zip(ks, ks[1:], strict=False))
+                out[topic] = {"first_k": ks[0] if ks else None, "missing_after_first": missing}
+            out["published_by_nodes"] = {
+                "actuator": summary["diagnostics"].get("controller", {}).get("commands"),
+                "track": summary["diagnostics"].get("track", {}).get("published"),
+            }
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=20.0)
@@ -170,12 +234,38 @@ def main() -> int:
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--publisher", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--skip-graph", action="store_true", help="only the writer benchmark")
+    parser.add_argument(
+        "--stress",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also N stressed runs (4 busy processes, recorder at nice 5) without and with the recorder's DDS profile",
+    )
+    parser.add_argument(
+        "--up", type=int, default=0, metavar="N", help="also N railmpc up runs per mode, with and without recorder"
+    )
     args = parser.parse_args()
     if args.publisher:
         return publisher(args.duration, args.rate)
     out: dict[str, object] = {"writer": bench_writer()}
     if not args.skip_graph:
         out["graph"] = bench_graph(args.duration, args.rate, args.domain)
+    if args.stress:
+        out["stress"] = [
+            {
+                "dds_profile": profile,
+                **bench_graph(8.0, args.rate, args.domain + 2, nice=5, busy=4, dds_profile=profile),
+            }
+            for _ in range(args.stress)
+            for profile in (False, True)
+        ]
+    if args.up:
+        out["up"] = [
+            up_trial(mode, args.domain + 1, 5.0, record)
+            for mode in ("lockstep", "realtime")
+            for record in (False, True)
+            for _ in range(args.up)
+        ]
     if args.json:
         print(json.dumps(out))
     else:
@@ -195,6 +285,14 @@ def main() -> int:
                 f"  recorder CPU {g['recorder_cpu_us_per_message']:.1f} us/message, "
                 f"{100 * g['recorder_core_share']:.0f} % of a core; publisher late by {g['publisher_late_s']:.2f} s"
             )
+        for run in out.get("stress", []):  # type: ignore[union-attr]
+            lost = sum(run["lost"].values())
+            total = sum(run["published"].values())
+            print(
+                f"stress (4 busy processes, recorder nice 5), DDS profile {run['dds_profile']}: lost {lost} of {total}"
+            )
+        for trial in out.get("up", []):  # type: ignore[union-attr]
+            print(f"up: {json.dumps(trial)}")
     return 0
 
 

@@ -211,3 +211,18 @@ def test_a_nearly_full_file_system_is_refused_at_start(tmp_path: Path, monkeypat
     monkeypatch.setattr(record_node.shutil, "disk_usage", lambda _: usage._replace(free=3 * 2**20))
     with pytest.raises(RecordingError, match=r"only 3.0 MiB free for '.*run.mcap'"):
         record_node.check_free_space(tmp_path / "run.mcap")
+
+
+def test_the_dds_profile_applies_only_to_fast_dds_on_localhost() -> None:
+    from recorder.record_node import DDS_PROFILE, configure_dds
+
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    assert configure_dds(env) == str(DDS_PROFILE) and env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(DDS_PROFILE)
+    assert "<port_queue_capacity>16384</port_queue_capacity>" in DDS_PROFILE.read_text()
+    mine = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "FASTRTPS_DEFAULT_PROFILES_FILE": "/my/profile.xml"}
+    assert configure_dds(mine) is None and mine["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/my/profile.xml"
+    assert configure_dds({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}) is None
+    assert (
+        configure_dds({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
+        is None
+    )

@@ -70,6 +70,7 @@ def test_recorded_file_read_back_by_rosbags(tmp_path: Path, ros_env: dict[str, s
     config = contents.metadata["railmpc"]
     assert config["controller"] == "test" and config["seed"] == "11" and json.loads(config["config"])["seed"] == 11
     assert "recorder" in json.loads(config["packages"]) and config["ros_domain_id"] == ros_env["ROS_DOMAIN_ID"]
+    assert config["dds_profile"].endswith("fastdds_localhost.xml")  # the larger SHM queue was in effect
     bag = yaml.safe_load(contents.metadata["rosbag2"]["serialized_metadata"])
     assert bag["message_count"] == 2010 and bag["relative_file_paths"] == [result.path.name]
 
