@@ -226,3 +226,37 @@ def test_the_dds_profile_applies_only_to_fast_dds_on_localhost() -> None:
         configure_dds({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"})
         is None
     )
+
+
+def test_message_indexes_point_at_their_messages(tmp_path: Path) -> None:
+    # What time-ordered readers (rosbag2's LogTimeOrder, mcap's seeking reader) use: chunk index ->
+    # message index records -> (log time, offset in the chunk's records) of every message.
+    import io
+    import struct
+
+    from mcap.reader import make_reader
+    from mcap.records import Chunk, MessageIndex
+
+    def first_record(buf: bytes) -> object:
+        return next(iter(StreamReader(io.BytesIO(buf), skip_magic=True, emit_chunks=True).records))
+
+    path = tmp_path / "run.mcap"
+    write_sample(path, chunk_size=8192)
+    data = path.read_bytes()
+    summary = make_reader(io.BytesIO(data)).get_summary()
+    assert summary is not None
+    seen = 0
+    for index in summary.chunk_indexes:
+        start = index.chunk_start_offset
+        chunk = first_record(data[start:])
+        assert isinstance(chunk, Chunk)
+        assert 9 + struct.unpack_from("<Q", data, start + 1)[0] == index.chunk_length
+        for channel_id, offset in index.message_index_offsets.items():
+            message_index = first_record(data[offset:])
+            assert isinstance(message_index, MessageIndex) and message_index.channel_id == channel_id
+            for log_time, record_offset in message_index.records:
+                message = first_record(chunk.data[record_offset:])
+                assert isinstance(message, Message)
+                assert message.channel_id == channel_id and message.log_time == log_time
+                seen += 1
+    assert seen == 2020
