@@ -21,6 +21,6 @@ setup(
     license="MIT",
     entry_points={
         "console_scripts": ["up = railmpc_bringup.up:main"],
-        "railmpc.cli_commands": ["up = railmpc_bringup.up:register"],
+        "railmpc.cli_commands": ["up = railmpc_bringup.up:register", "demo = railmpc_bringup.demo:register"],
     },
 )

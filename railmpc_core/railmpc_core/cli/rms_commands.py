@@ -1,4 +1,4 @@
-"""`railmpc predict`, `railmpc simulate` and `railmpc demo`: RMS of the ride, analytical and simulated."""
+"""`railmpc predict`, `railmpc simulate` and `railmpc compare`: RMS of the ride, analytical and simulated."""
 
 from __future__ import annotations
 
@@ -83,7 +83,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_demo(args: argparse.Namespace) -> int:
+def cmd_compare(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     rows: list[tuple[str, dict[str, Any]]] = []
     out: dict[str, Any] = {"runs": []}
@@ -136,9 +136,9 @@ def register(subparsers: Any) -> None:
     add_run_options(s)
     s.set_defaults(func=cmd_simulate)
 
-    d = subparsers.add_parser("demo", help="controllers side by side, predicted and simulated")
+    d = subparsers.add_parser("compare", help="controllers side by side, predicted and simulated (no ROS)")
     d.add_argument("--controllers", default="passive,skyhook", help="comma-separated list (default: %(default)s)")
     add_controller_options(d, default=None)
     add_vehicle_options(d)
     add_run_options(d)
-    d.set_defaults(func=cmd_demo)
+    d.set_defaults(func=cmd_compare)

@@ -37,7 +37,7 @@ def test_human_table_by_default():
 
 def test_every_subcommand_has_help():
     top = run("--help").stdout
-    for command in ("predict", "simulate", "demo"):
+    for command in ("predict", "simulate", "compare"):
         assert command in top
         assert "--json" in run(command, "--help").stdout
 

@@ -1,0 +1,162 @@
+"""`railmpc demo`: the main job end to end -- the graph, recorded, analysed, beside the prediction.
+
+For each controller (default passive, skyhook, mpc: the paper's best row, r1 = 1e-8, q2 = 1/0.02^2,
+gamma^2 = 1000) it runs, on the same random track (same seed)::
+
+    railmpc up --controller C --mode lockstep --duration S --seed N --record RUN/C --run-dir RUN/C
+
+then analyses the three logs as ``railmpc analyse RUN/*/*.mcap --skip K --plot RUN/figures`` does, and
+prints one table: measured RMS with 95 % confidence intervals, the analytical (Lyapunov) prediction
+beside each, and the change relative to passive. MCAP files, figures and a `demo.json` with every
+number stay in the run folder, whose path is printed. Progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from railmpc_core.cli.common import ArgumentParser, finite_float
+from railmpc_core.controllers.factory import make_controller
+from railmpc_core.errors import ConfigError
+from railmpc_core.params import load_params
+from railmpc_core.predict import predict_rms
+from railmpc_core.report import ACC_KEYS, END_KEYS, format_table
+
+from railmpc_bringup import up
+
+DEFAULT_CONTROLLERS = "passive,skyhook,mpc"
+DEFAULT_DURATION = 60.0
+DEFAULT_SKIP = 5.0
+GROUPS = (("acc_pctg", ACC_KEYS), ("defl_mm", END_KEYS))
+
+
+def progress(text: str) -> None:
+    sys.stderr.write(f"railmpc demo: {text}\n")
+    sys.stderr.flush()
+
+
+def up_command(name: str, args: argparse.Namespace, run_dir: Path) -> list[str]:
+    """The `railmpc up` arguments of one run (printed, then run in this process)."""
+    command = ["--controller", name, "--mode", "lockstep", "--duration", f"{args.duration:g}"]
+    command += ["--seed", str(args.seed), "--record", str(run_dir), "--run-dir", str(run_dir)]
+    return command + (["--params", args.params] if args.params else [])
+
+
+def run_graph(name: str, args: argparse.Namespace, run_dir: Path) -> dict[str, Any]:
+    parser = ArgumentParser(prog="railmpc up")
+    up.add_arguments(parser)
+    command = up_command(name, args, run_dir)
+    progress(f"railmpc up {' '.join(command)}")
+    start = time.monotonic()
+    result = up.run_up(parser.parse_args(command))
+    complete = result["steps"] == result["steps_expected"] and all(c == 0 for c in result["exit_codes"].values())
+    record = result.get("record") or {}
+    if not complete or not record.get("path"):
+        raise RuntimeError(f"the {name} run did not complete (exit codes {result['exit_codes']}); logs in {run_dir}")
+    progress(
+        f"  {name}: {result['steps']} steps in {time.monotonic() - start:.0f} s "
+        f"({result['steps_per_s']:.0f} steps/s), {record['messages']} messages in {record['path']}"
+    )
+    return result
+
+
+def relative_change(value: dict[str, Any], reference: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """100 (value/reference - 1) per RMS entry, % (negative = less than passive)."""
+    return {
+        group: {k: 100.0 * (value[group][k] / reference[group][k] - 1.0) for k in keys if reference[group][k]}
+        for group, keys in GROUPS
+    }
+
+
+def summary_table(runs: list[dict[str, Any]]) -> str:
+    rows: list[tuple[str, dict[str, Any]]] = []
+    for run in runs:
+        rows += [
+            (f"{run['controller']} measured", run["measured"]),
+            (f"{run['controller']} predicted", run["predicted"]),
+        ]
+    lines = [format_table(rows)]
+    passive = next((r for r in runs if r["controller"] == "passive"), None)
+    if passive is not None:
+        lines.append("\nchange relative to passive (measured):")
+        for run in runs:
+            if run is passive:
+                continue
+            change = relative_change(run["measured"], passive["measured"])
+            acc = ", ".join(f"{k} {change['acc_pctg'][k]:+.0f} %" for k in ACC_KEYS)
+            defl = ", ".join(f"{k} {change['defl_mm'][k]:+.0f} %" for k in END_KEYS)
+            lines.append(f"  {run['controller']:8s} acceleration {acc}; deflection {defl}")
+    return "\n".join(lines)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from recorder.analyse import analyse_run, load_run, run_json
+    from recorder.figures import write_figures
+
+    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    unknown = [n for n in names if n not in up.CONTROLLERS]
+    if not names or unknown:
+        raise ConfigError(
+            f"--controllers: unknown controller(s) {unknown or names} (expected: {', '.join(up.CONTROLLERS)})"
+        )
+    if not args.duration > 2 * args.skip:
+        raise ConfigError(f"--duration {args.duration:g} s must exceed twice --skip {args.skip:g} s")
+    folder = Path(args.out or Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")).resolve()
+    folder.mkdir(parents=True, exist_ok=True)
+    progress(f"{len(names)} lock-step runs of {args.duration:g} s, seed {args.seed}, into {folder}")
+    p = load_params(args.params)
+    runs, series = [], []
+    for i, name in enumerate(names, start=1):
+        progress(f"[{i}/{len(names)}] {name}")
+        result = run_graph(name, args, folder / name)
+        log = load_run(result["record"]["path"])
+        measured = run_json(log, analyse_run(log, args.skip), args.skip)
+        linear = make_controller(name, p).linear_form()
+        predicted = predict_rms(linear, p).to_json() if linear is not None else None
+        runs.append({"controller": name, "measured": measured, "predicted": predicted, "up": result})
+        series.append(log)
+    progress(f"analysing {len(series)} logs, figures into {folder / 'figures'}")
+    figures = [str(f) for f in write_figures(series, folder / "figures", args.skip)]
+    out = {"folder": str(folder), "seed": args.seed, "duration_s": args.duration, "skip_s": args.skip}
+    out.update(runs=runs, figures=figures)
+    (folder / "demo.json").write_text(json.dumps(out, indent=1, default=str))
+    if args.json:
+        print(json.dumps(out, default=str))
+    else:
+        print(f"Lock-step ROS 2 graph, random track seed {args.seed}, {args.duration:g} s ({args.skip:g} s skipped);")
+        print("measured = from the recorded MCAP, ± = 95 % CI; predicted = Lyapunov (mpc: its unconstrained limit)")
+        print(summary_table(runs))
+        print(f"\nrun folder: {folder}  (MCAP logs, figures/, demo.json)")
+    return 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--controllers", default=DEFAULT_CONTROLLERS, help="comma-separated (default: %(default)s)")
+    parser.add_argument(
+        "--duration", type=finite_float, default=DEFAULT_DURATION, metavar="S", help="s per run (default: %(default)g)"
+    )
+    parser.add_argument("--seed", type=int, default=1, metavar="N", help="random track seed (default: %(default)s)")
+    parser.add_argument(
+        "--skip",
+        type=finite_float,
+        default=DEFAULT_SKIP,
+        metavar="S",
+        help="transient left out, s (default: %(default)g)",
+    )
+    parser.add_argument("--params", metavar="FILE", help="vehicle parameter YAML (default: the shipped set)")
+    parser.add_argument("--out", metavar="DIR", help="run folder (default: runs/demo-<date>-<time>)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def register(subparsers: Any) -> None:
+    """Entry point of the group railmpc.cli_commands: adds `railmpc demo`."""
+    parser = subparsers.add_parser(
+        "demo", help="the main job: passive, skyhook and MPC on the ROS graph, recorded and analysed"
+    )
+    add_arguments(parser)
+    parser.set_defaults(func=cmd_demo)
