@@ -33,6 +33,7 @@ from railmpc_msgs_py.params import ParamSpec, declare
 from railmpc_msgs_py.runtime import HotLoop, run_node, set_realtime_priority, spin_in_thread, stop_thread
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.utilities import ok as ros_ok
 from std_srvs.srv import Trigger
 
 from controller_node.drivers.base import ActuatorDriver, DriverError, load_driver
@@ -43,7 +44,7 @@ from railmpc_msgs_py import contract as c
 
 NODE_NAME = "controller"
 LIMITS = SafetyLimits()
-PARAMS = (
+PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
     ParamSpec("controller", "skyhook", "controller: passive | skyhook | mpc", read_only=True, choices=CONTROLLER_NAMES),
     ParamSpec(
@@ -143,7 +144,7 @@ class ControllerNode(Node):
             return
         if self.steps == self.stall_at:
             self.get_logger().warning(f"debug_stall_at_step: control loop hangs at step {self.steps}")
-            while rclpy.ok():
+            while ros_ok():
                 time.sleep(0.05)
             return
         if self.steps == 0 and self.p["realtime_priority"] > 0:  # again: DDS may have started threads since

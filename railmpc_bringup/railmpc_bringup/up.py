@@ -133,7 +133,7 @@ class DiagnosticsListener:
         from railmpc_msgs_py import contract as c
 
         self._decode = decode_diagnostics
-        self.context = rclpy.Context()
+        self.context = rclpy.Context()  # type: ignore[attr-defined]
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = rclpy.create_node("railmpc_up", context=self.context)
         self.latest: dict[str, dict[str, str]] = {}
@@ -201,14 +201,15 @@ def rms_json(controller: str, measurements: np.ndarray, forces: np.ndarray) -> d
     from railmpc_core.report import rms_of_run
 
     try:
-        return rms_of_run(controller, measurements, forces).to_json()
+        out: dict[str, Any] = rms_of_run(controller, measurements, forces).to_json()
+        return out
     except ValueError:
         return None  # too few samples for the confidence intervals
 
 
 def absolute_paths(args: argparse.Namespace) -> None:
     """The nodes run in the run directory: make every file argument absolute first."""
-    for key in ("params", "ros_params", "workspace"):
+    for key in ("params", "ros_params", "workspace", "record"):
         value = getattr(args, key)
         if value:
             setattr(args, key, str(Path(value).resolve()))
@@ -230,6 +231,8 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     listener = DiagnosticsListener(domain_id)
     procs: dict[str, subprocess.Popen[bytes]] = {}
     t_start = time.monotonic()
+    recorder = start_recording(args, env, ws) if args.record else None  # first: it must see step 0
+    recording: dict[str, Any] | None = None
     try:
         for _, node in NODES:
             log = open(run_dir / f"{node}.log", "wb")  # noqa: SIM115 - closed with the process
@@ -253,6 +256,8 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
         listener.wait_fresh(others, t_done, timeout=3.0)
     finally:
         codes = {node: stop(proc) for node, proc in reversed(list(procs.items()))}
+        if recorder is not None:  # last: after every node has stopped publishing
+            recording = recorder.stop().to_json()
         listener.close()
     summary_path = run_dir / "sim_summary.json"
     sim = json.loads(summary_path.read_text()) if summary_path.exists() else {}
@@ -286,7 +291,17 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
         "wall_time_s": time.monotonic() - t_start,
         "run_dir": str(run_dir),
         "domain_id": domain_id,
+        "record": recording,
     }
+
+
+def start_recording(args: argparse.Namespace, env: dict[str, str], ws: Path) -> Any:
+    """--record DIR: the built recorder (`ros2 run recorder record`), the run's configuration in its metadata."""
+    from recorder.control import start_recorder
+
+    config = {key: getattr(args, key) for key in ("controller", "mode", "duration", "seed", "track", "params")}
+    config["node_params"] = list(args.param or []) if hasattr(args, "param") else []
+    return start_recorder(args.record, env=env, run_config=config, executable=executable(ws, "recorder", "record"))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -324,6 +339,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=_param,
         metavar="NODE:NAME=VALUE",
         help="set a node parameter, e.g. controller:mpc_u_max=60000 (repeatable; see docs/ros.md)",
+    )
+    parser.add_argument(
+        "--record", metavar="DIR", help="record every topic to an MCAP file in DIR (recorder started first, stopped last)"
     )
     parser.add_argument("--run-dir", metavar="DIR", help="where logs and the sim's results go (default: a temp dir)")
     parser.add_argument("--workspace", metavar="DIR", help="colcon workspace (default: this tree's ros2_ws)")

@@ -77,13 +77,14 @@ one stamp). So a lost best-effort sample costs RESEND_PERIOD of wall time, never
 
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray as DiagnosticArray  # re-exported: the contract's types
 from railmpc_core.vehicle import OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Bool, Header
+from rosgraph_msgs.msg import Clock as Clock
+from sensor_msgs.msg import JointState as JointState
+from std_msgs.msg import Bool as Bool
+from std_msgs.msg import Header as Header
 
 # ---- topic names -------------------------------------------------------------------------------
 NAMESPACE = "/railmpc"

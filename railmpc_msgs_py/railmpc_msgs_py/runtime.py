@@ -21,6 +21,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
+from rclpy.utilities import ok as ros_ok
 
 from railmpc_msgs_py.convert import MessageError
 
@@ -71,7 +72,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         if callable(run):
             run(executor)
         else:
-            while rclpy.ok() and not _stop.is_set():
+            while ros_ok() and not _stop.is_set():
                 executor.spin_once(timeout_sec=0.1)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -82,8 +83,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             close()
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        if ros_ok():
+            rclpy.try_shutdown()  # type: ignore[attr-defined]
 
 
 def stop_thread(executor: Executor, thread: threading.Thread) -> None:
@@ -101,7 +102,7 @@ def spin_in_thread(executor: Executor, name: str = "railmpc-executor") -> thread
 
     def spin() -> None:
         try:
-            while rclpy.ok() and not _stop.is_set():
+            while ros_ok() and not _stop.is_set():
                 executor.spin_once(timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
@@ -162,11 +163,11 @@ class HotLoop:
 
     def spin(self) -> None:
         """Until SIGINT/SIGTERM or `request_stop()`."""
-        while rclpy.ok() and not _stop.is_set():
+        while ros_ok() and not _stop.is_set():
             try:
                 self.spin_once(0.1)
             except Exception:
-                if rclpy.ok() and not _stop.is_set():
+                if ros_ok() and not _stop.is_set():
                     raise
                 return  # the context went down while waiting (SIGINT/SIGTERM)
 

@@ -66,6 +66,7 @@ from railmpc_msgs_py.runtime import (
 )
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.utilities import ok as ros_ok
 
 from railmpc_msgs_py import contract as c
 
@@ -153,19 +154,24 @@ class SimNode(Node):
         self.rejections = Rejections(self.get_logger())
         self.cmd_guard = StampGuard(c.ACTUATOR_TOPIC)
 
-        pub_events, sub_events = (
-            {"event_callbacks": c.hot_publisher_events()},
-            {"event_callbacks": c.hot_subscription_events()},
+        pub_events = c.hot_publisher_events()
+        self.pub_vehicle = self.create_publisher(
+            c.JointState, c.VEHICLE_TOPIC, c.CONTROL_QOS, event_callbacks=pub_events
         )
-        self.pub_vehicle = self.create_publisher(c.JointState, c.VEHICLE_TOPIC, c.CONTROL_QOS, **pub_events)
-        self.pub_susp = self.create_publisher(c.JointState, c.SUSPENSION_TOPIC, c.CONTROL_QOS, **pub_events)
-        self.pub_step = self.create_publisher(c.Header, c.STEP_TOPIC, c.STEP_QOS, **pub_events)
-        self.pub_clock = self.create_publisher(c.Clock, c.CLOCK_TOPIC, c.CLOCK_QOS, **pub_events)
+        self.pub_susp = self.create_publisher(
+            c.JointState, c.SUSPENSION_TOPIC, c.CONTROL_QOS, event_callbacks=pub_events
+        )
+        self.pub_step = self.create_publisher(c.Header, c.STEP_TOPIC, c.STEP_QOS, event_callbacks=pub_events)
+        self.pub_clock = self.create_publisher(c.Clock, c.CLOCK_TOPIC, c.CLOCK_QOS, event_callbacks=pub_events)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         # the per-step inputs go through the hot loop (railmpc_msgs_py.runtime.HotLoop) on a node of their own
         self.hot = HotLoop(rclpy.create_node(f"{NODE_NAME}_io", context=self.context, start_parameter_services=False))
-        self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS, **sub_events)
-        self.sub_cmd = self.hot.subscribe(c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS, **sub_events)
+        self.sub_track = self.hot.subscribe(
+            c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS, event_callbacks=c.hot_subscription_events()
+        )
+        self.sub_cmd = self.hot.subscribe(
+            c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS, event_callbacks=c.hot_subscription_events()
+        )
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode}: {self.n} steps of {self.dt:g} s")
         if self.mode == "lockstep":
@@ -324,7 +330,7 @@ class SimNode(Node):
     def wait(self, seconds: float) -> None:
         """Wait `seconds`, taking the hot loop's messages (commands, track samples) as they come."""
         end = time.monotonic() + seconds
-        while (left := end - time.monotonic()) > 0 and rclpy.ok():
+        while (left := end - time.monotonic()) > 0 and ros_ok():
             self.hot.spin_once(left)
 
     def realtime_main(self) -> None:
@@ -337,7 +343,7 @@ class SimNode(Node):
     def wait_for_graph(self) -> bool:
         """realtime: wait until controller and track are connected and w[0] is here."""
         deadline = time.monotonic() + self.p["start_timeout"]
-        while time.monotonic() < deadline and rclpy.ok() and not stop_requested():
+        while time.monotonic() < deadline and ros_ok() and not stop_requested():
             connected = (
                 self.pub_vehicle.get_subscription_count() > 0
                 and self.sub_cmd.get_publisher_count() > 0
@@ -365,7 +371,7 @@ class SimNode(Node):
                 self.wait(deadline - now)
             elif now > deadline + dt:
                 self.counters["sim_overruns"] += 1
-            if stop_requested() or not rclpy.ok():
+            if stop_requested() or not ros_ok():
                 return
             now = time.monotonic()
             with self.lock:

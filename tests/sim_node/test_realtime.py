@@ -34,7 +34,9 @@ def test_sigkill_of_the_controller_zeroes_the_force_within_20_ms(tmp_path: Path)
         suspension = probe.record(c.SUSPENSION_TOPIC, c.JointState, c.CONTROL_QOS, decode_suspension)
         graph.start("controller", controller="skyhook", mode="realtime")
         graph.start("track", duration=6.0)
-        graph.start("sim", mode="realtime", duration=6.0, output_dir=str(tmp_path), command_timeout=0.01)
+        graph.start(
+            "sim", mode="realtime", duration=6.0, output_dir=str(tmp_path), command_timeout=0.01, realtime_priority=20
+        )
         wait_for(lambda: len(suspension) > 1500, 30.0, "1.5 s of the real-time run")
         assert np.abs(suspension[-1][1].force).max() > 0.0, "skyhook force applied before the kill"
         t_kill = time.monotonic()
@@ -42,8 +44,16 @@ def test_sigkill_of_the_controller_zeroes_the_force_within_20_ms(tmp_path: Path)
         wait_for(lambda: suspension[-1][0] > t_kill + 0.1, 5.0, "the sim running on after the kill")
         after = [(t, s) for t, s in suspension if t > t_kill]
         first_zero = next(t for t, s in after if not s.force.any())
-        assert first_zero - t_kill <= 0.020, f"force still applied {1e3 * (first_zero - t_kill):.1f} ms after SIGKILL"
+        # seen from this process (DDS delivery and a loaded machine included): a loose bound
+        assert first_zero - t_kill <= 0.100, f"force still applied {1e3 * (first_zero - t_kill):.1f} ms after SIGKILL"
         assert all(not s.force.any() for t, s in after if t > first_zero), "force came back without a controller"
         graph.wait("sim", 20.0)
+    # in the sim's own record (1 sample = 1 ms of its clock): the last command it received, the first zero
     run = load_sim_run(tmp_path)
-    assert run["forces"][-1000:].any(axis=1).sum() == 0
+    last_command = int(np.flatnonzero(~np.isnan(run["latency_s"]))[-1])
+    zero = run["forces"][last_command:].any(axis=1)
+    first_zero_step = last_command + int(np.flatnonzero(~zero)[0])
+    assert first_zero_step - last_command <= 20, (
+        f"zero force {first_zero_step - last_command} ms after the last command"
+    )
+    assert not run["forces"][first_zero_step:].any()

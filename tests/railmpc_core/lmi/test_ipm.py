@@ -25,8 +25,7 @@ def _random_pd_flat(problem: LmiProblem, rng: np.random.Generator) -> np.ndarray
 def test_structured_schur_equals_the_dense_formula(constrained):
     be = constrained.backend()
     rng = np.random.default_rng(3)
-    be.phase1(np.zeros(10))  # builds the phase-1 problem (extra dense variable t)
-    for problem in (be.problem, be._phase1):
+    for problem in (be.problem, be._phase1):  # phase 1: one more, dense, variable t
         assert problem.structure is not None
         for _ in range(3):
             wz = np.stack([_random_pd_flat(problem, rng), _random_pd_flat(problem, rng)])
