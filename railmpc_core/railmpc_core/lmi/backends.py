@@ -71,47 +71,60 @@ class IpmBackend:
         self.structure = form.matrix_structure()  # Qh, Yh as one matrix: Kronecker-structured Schur complement
         self.problem = LmiProblem(form.q, [LmiBlock(f0, fb) for f0, fb in zip(form.F0_blocks, form.F_blocks,
                                                                                  strict=True)], self.structure)
-        self._phase1: LmiProblem | None = None
-        self._typical: list[Matrix] | None = None
+        # phase 1 (feasibility test), built now rather than inside the first timed solve that needs it
+        blocks = [LmiBlock(f0, np.concatenate([fb, np.eye(fb.shape[1])[None]], axis=0))
+                  for f0, fb in zip(form.F0_blocks, form.F_blocks, strict=True)]
+        q = np.zeros(form.n_var + 1)
+        q[-1] = 1.0
+        self._phase1 = LmiProblem(q, blocks, self.structure)
 
     def set_typical(self, v: Vector) -> None:
         """Scale the starting point by the blocks at a typical solution v (LmiProblem.set_start_scale)."""
-        self._typical = self.form.blocks(*self.form.unpack(v), np.zeros(self.form.n))
-        self.problem.set_start_scale(self._typical)
+        typical = self.form.blocks(*self.form.unpack(v), np.zeros(self.form.n))
+        self.problem.set_start_scale(typical)
+        self._phase1.set_start_scale(typical)
 
     def solve(self, x0: Vector) -> BackendResult:
         f = self.form
+        t_start = time.perf_counter()
         self.problem.set_f0(0, f.f0_blocks_for(x0)[0])  # only (17h) depends on x0
-        r = self.problem.solve(tol=self.tol, max_iter=self.max_iter, time_limit_s=self.time_limit_s)
+        r = self.problem.solve(tol=self.tol, max_iter=self.max_iter, time_limit_s=self.time_limit_s, stall_exit=True)
+        iterations = r.iterations
+        stall = ""
+        if r.status == "stalled":
+            # The primal residual stopped decreasing (what an infeasible state looks like): settle it with
+            # phase 1; if that finds the problem strictly feasible, resume from the stalled iterate.
+            verdict, t_opt = self.phase1(x0)
+            stall = f"stalled at iteration {iterations} (pres {r.pres:.1e}); phase 1: min t = {t_opt:.3g}"
+            if verdict == "infeasible":
+                return BackendResult(None, "infeasible", iterations, f"ipm {stall}")
+            left = None if self.time_limit_s is None else self.time_limit_s - (time.perf_counter() - t_start)
+            r = self.problem.solve(tol=self.tol, max_iter=max(1, self.max_iter - iterations), warm=r.warm,
+                                   time_limit_s=left)
+            iterations += r.iterations
+            stall = f"; {stall}, resumed"
         if r.status == "optimal":
-            return BackendResult(r.v, "optimal", r.iterations)
+            return BackendResult(r.v, "optimal", iterations, stall.lstrip("; "))
         # Close to a singular optimum Cholesky of S or Z can fail one step before the stopping test:
         # accept the last iterate if it is (nearly) primal feasible with a small dual residual and gap.
         gap = abs(r.pobj - r.dobj) / (1.0 + abs(r.pobj) + abs(r.dobj))
         if r.pres < 1e-7 and r.dres < 1e-4 and gap < 1e-5:
-            return BackendResult(r.v, "inaccurate", r.iterations, f"ipm {r.status}: gap {gap:.1e} dres {r.dres:.1e}")
-        detail = f"ipm {r.status}: pres {r.pres:.1e} dres {r.dres:.1e}"
+            return BackendResult(r.v, "inaccurate", iterations,
+                                 f"ipm {r.status}: gap {gap:.1e} dres {r.dres:.1e}{stall}")
+        detail = f"ipm {r.status}: pres {r.pres:.1e} dres {r.dres:.1e}{stall}"
         if r.status == "timeout":
-            return BackendResult(None, "timeout", r.iterations, detail)
+            return BackendResult(None, "timeout", iterations, detail)
         verdict, t_opt = self.phase1(x0)
-        return BackendResult(None, verdict, r.iterations, f"{detail}; phase 1: min t = {t_opt:.3g}")
+        return BackendResult(None, verdict, iterations, f"{detail}; phase 1: min t = {t_opt:.3g}")
 
     def phase1(self, x0: Vector) -> tuple[str, float]:
         """Decide feasibility: min t s.t. F(v) + t I >= 0 (t >= -1 because of the constant identity blocks).
 
-        "infeasible" when the dual bound of t is > 0 (a certificate), "failed" when t < 0 was reached (the
-        problem is strictly feasible, so the main solve failed), else "failed" as well."""
-        if self._phase1 is None:
-            f = self.form
-            blocks = [LmiBlock(f0, np.concatenate([fb, np.eye(fb.shape[1])[None]], axis=0))
-                      for f0, fb in zip(f.F0_blocks, f.F_blocks, strict=True)]
-            q = np.zeros(f.n_var + 1)
-            q[-1] = 1.0
-            self._phase1 = LmiProblem(q, blocks, self.structure)
-            if self._typical is not None:
-                self._phase1.set_start_scale(self._typical)
+        "infeasible" when the dual bound of t is > 0 (a certificate: dual residual < 1e-6 and dual objective
+        > 1e-6), "failed" when t < 0 was reached (the problem is strictly feasible, so the main solve failed),
+        else "failed" as well. Stops as soon as one of the two is reached (sign_exit)."""
         self._phase1.set_f0(0, self.form.f0_blocks_for(x0)[0])
-        r = self._phase1.solve(tol=1e-7, max_iter=self.max_iter)
+        r = self._phase1.solve(tol=1e-7, max_iter=self.max_iter, sign_exit=1e-6)
         if r.dres < 1e-6 and r.dobj > 1e-6:
             return "infeasible", r.dobj
         return "failed", r.pobj

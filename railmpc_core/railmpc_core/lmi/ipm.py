@@ -94,6 +94,7 @@ PAD = 2
 _potrf = scipy.linalg.lapack.dpotrf
 _potrs = scipy.linalg.lapack.dpotrs
 DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibility and gap decide)
+STALL_STEPS, STALL_STEP, STALL_PRES = 4, 0.1, 1e-4  # stall_exit: primal steps below STALL_STEP in a row
 
 
 class _Group:
@@ -292,10 +293,17 @@ class LmiProblem:
     # --- the solve --------------------------------------------------------------------------------------
     def solve(self, tol: float = 1e-9, max_iter: int = 60, step_fraction: float = 0.95,
               time_limit_s: float | None = None, init: float = 3.0, warm: WarmPoint | None = None,
-              warm_mu: float = 0.0, log: list[tuple[float, ...]] | None = None) -> IpmResult:
+              warm_mu: float = 0.0, log: list[tuple[float, ...]] | None = None, stall_exit: bool = False,
+              sign_exit: float = 0.0) -> IpmResult:
         """Solve from S = Z = init I, v = 0, or from `warm` (an earlier iterate). With warm_mu > 0 the result
         carries the first iterate with mu <= warm_mu * mu_0, a well-centred start for a nearby problem.
-        log: if given, (mu, pres, dres, gap, step_p, step_d) of every iteration is appended.
+        log: if given, (mu, pres, dres, gap, step_p, step_d, ...) of every iteration is appended.
+        stall_exit: stop with status "stalled" (and the iterate in `warm`, to resume from) when the primal
+        residual stops decreasing (STALL_STEPS primal steps in a row below STALL_STEP while the relative
+        primal residual is above STALL_PRES, or mu above 10 mu_0): the sign of an infeasible problem.
+        sign_exit > 0: stop as soon as the sign of the optimal value is settled: status "positive" when
+        dobj > sign_exit with dres < sign_exit (a dual bound), "negative" when pobj < -sign_exit with pres
+        below tol (a primal point); for the phase-1 problem of a feasibility test.
 
         Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed."""
         t_start = time.perf_counter()
@@ -345,6 +353,7 @@ class LmiProblem:
         rp = f0 + v @ fd - s  # updated as rp (1 - a_p), rd (1 - a_d) (exact for the Newton step); recomputed
         rd = q - fd @ z  # before declaring convergence
         exact = True
+        n_small = 0
         while n_iter < max_iter:
             mu = float(s @ z) / ntot
             if n_iter == 0:
@@ -357,7 +366,19 @@ class LmiProblem:
             pres = math.sqrt(float(rp @ rp)) / f0n
             dres = math.sqrt(float(rd @ rd)) / qn
             gap = abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj))
-            if gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol:
+            if sign_exit > 0 and exact:
+                if dobj > sign_exit and dres < sign_exit:
+                    status = "positive"
+                    break
+                if pobj < -sign_exit and pres <= tol:
+                    status = "negative"
+                    break
+            if stall_exit and (n_small >= STALL_STEPS and pres > STALL_PRES or mu > 10.0 * mu0):
+                status = "stalled"
+                captured = WarmPoint(v.copy(), s.copy(), z.copy())
+                break
+            if (gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol) or (sign_exit > 0 and not exact and (
+                    (dobj > sign_exit and dres < sign_exit) or (pobj < -sign_exit and pres <= tol))):
                 if exact:
                     status = "optimal"
                     break
@@ -404,6 +425,7 @@ class LmiProblem:
             ap, ad = max_steps(step_fraction)
             if log is not None:
                 log.append((mu, pres, dres, gap, ap, ad, apa, ada, sigma))
+            n_small = n_small + 1 if ap < STALL_STEP else 0
             v = v + ap * dv
             steps[0, 0], steps[1, 0] = ap, ad
             sz += steps * d
