@@ -217,12 +217,25 @@ class LmiProblem:
             scale = 1.0 + float(np.abs(b.F[st.index]).max())
             if float(np.abs(f - b.F[st.index]).max()) > 1e-12 * scale:
                 raise ValueError(f"MatrixStructure does not reproduce block {i}")
-        p0 = st.pos[:, 0].copy()
-        p1 = st.pos[:, 1].copy()
-        p1[p1 < 0] = r * c  # a zero row/column of the padded Schur buffer
-        self._p0, self._p1 = p0, p1
-        self._mvec = np.zeros((r * c + 1, r * c + 1))
-        self._ix = np.ix_(st.index, st.index)
+        # Gather map: Schur entry (u, w) of the matrix variables (upper triangle) = sum of the raw products
+        # p1 = A13'B13 (c c x r r) and p2 = A24'B24 (c r x r c) at the vec positions of u and w (module docstring).
+        rc = r * c
+        iu, iw = np.triu_indices(nx)
+        keep = st.index[iu] <= st.index[iw]
+        iu, iw = iu[keep], iw[keep]
+        zero = 2 * rc * rc  # index of a zero at the end of the raw buffer
+        idx = []
+        for pu in (st.pos[iu, 0], st.pos[iu, 1]):
+            for pw in (st.pos[iw, 0], st.pos[iw, 1]):
+                i, a = pu // r, pu % r  # row (i, a): X[a, i]
+                j, b = pw // r, pw % r  # column of P1: (j, b); of P2: X[b, j] -> (b, j) with b < r, j < c
+                missing = (pu < 0) | (pw < 0)
+                i1 = (i * c + j) * r * r + a * r + b
+                i2 = rc * rc + (i * r + b) * rc + a * c + j
+                idx += [np.where(missing, zero, i1), np.where(missing, zero, i2)]
+        self._gather = np.array(idx)
+        self._raw = np.zeros(2 * rc * rc + 1)
+        self._rows, self._cols = st.index[iu], st.index[iw]
 
     def set_start_scale(self, typical: Sequence[Matrix], floor: float = 1e-2) -> None:
         """Start from S0 = init D, Z0 = init D^-1 with D = diag(max(|diag F_b(v_typ)|, floor))^(1/2) per block,
@@ -245,7 +258,8 @@ class LmiProblem:
 
     # --- the Schur complement ---------------------------------------------------------------------------
     def schur(self, wz: Matrix) -> Matrix:
-        """M_ij = <F_i, W F_j Z> from wz = (2, N): W = S^-1 and Z as flat buffers."""
+        """M_ij = <F_i, W F_j Z> from wz = (2, N): W = S^-1 and Z as flat buffers. Among the matrix variables
+        only the upper triangle is filled (the Cholesky factorisation reads only that)."""
         m = self.m
         out = np.empty((m, m))
         nd = len(self.dense)
@@ -271,13 +285,12 @@ class LmiProblem:
                 pairs.append(pm)
             pq = np.concatenate(pairs, axis=1) if len(pairs) > 1 else pairs[0]
             # P1 = sum kron(V'ZV, U'WU) + kron(V'WV, U'ZU); P2 = sum [kron(V'ZU, U'WV) + kron(V'WU, U'ZV)] K
-            p1 = (pq[::-1, :, r:, r:].reshape(-1, c * c).T @ pq[:, :, :r, :r].reshape(-1, r * r))
-            p2 = (pq[::-1, :, r:, :r].reshape(-1, c * r).T @ pq[:, :, :r, r:].reshape(-1, r * c))
-            mv = self._mvec
-            np.add(p1.reshape(c, c, r, r).transpose(0, 2, 1, 3).reshape(r * c, r * c),
-                   p2.reshape(c, r, r, c).transpose(0, 2, 3, 1).reshape(r * c, r * c), out=mv[:-1, :-1])
-            rr = mv[:, self._p0] + mv[:, self._p1]
-            out[self._ix] = rr[self._p0] + rr[self._p1]
+            raw, rc = self._raw, r * c
+            np.matmul(pq[::-1, :, r:, r:].reshape(-1, c * c).T, pq[:, :, :r, :r].reshape(-1, r * r),
+                      out=raw[:rc * rc].reshape(c * c, r * r))
+            np.matmul(pq[::-1, :, r:, :r].reshape(-1, c * r).T, pq[:, :, :r, r:].reshape(-1, r * c),
+                      out=raw[rc * rc:2 * rc * rc].reshape(c * r, r * c))
+            out[self._rows, self._cols] = raw[self._gather].sum(axis=0)  # upper triangle (potrf reads that)
         return out
 
     def schur_dense(self, wz: Matrix) -> Matrix:

@@ -30,7 +30,9 @@ def test_structured_schur_equals_the_dense_formula(constrained):
         for _ in range(3):
             wz = np.stack([_random_pd_flat(problem, rng), _random_pd_flat(problem, rng)])
             dense = problem.schur_dense(wz)
-            assert np.abs(problem.schur(wz) - dense).max() <= 1e-12 * np.abs(dense).max()
+            assert np.abs(dense - dense.T).max() <= 1e-12 * np.abs(dense).max()  # symmetric
+            # the structured path fills the upper triangle (what the Cholesky factorisation reads)
+            assert np.abs(np.triu(problem.schur(wz)) - np.triu(dense)).max() <= 1e-12 * np.abs(dense).max()
 
 
 def test_a_structure_that_does_not_reproduce_the_blocks_is_refused(constrained):
