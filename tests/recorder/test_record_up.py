@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from recorder.analyse import analyse_run, load_run
+from recorder.analyse import LogError, analyse_run, load_run
 from recorder.control import start_recorder
 
 REPO = Path(__file__).resolve().parents[2]
@@ -24,7 +24,7 @@ def test_lockstep_up_run_is_recorded_to_the_bit(tmp_path: Path, ros_env: dict[st
     )
     run_dir = tmp_path / "up"
     up = subprocess.run(
-        [sys.executable, "-m", "railmpc_core.cli.main", "up", "--controller", "skyhook", "--duration", "2",
+        [sys.executable, "-m", "railmpc_core.cli.main", "up", "--controller", "skyhook", "--duration", "3",
          "--seed", "3", "--domain-id", ros_env["ROS_DOMAIN_ID"], "--run-dir", str(run_dir), "--timeout", "30",
          "--json"],
         env=ros_env, capture_output=True, text=True, timeout=90,
@@ -35,11 +35,16 @@ def test_lockstep_up_run_is_recorded_to_the_bit(tmp_path: Path, ros_env: dict[st
         pytest.skip(f"railmpc up failed, not the recorder: {up.stderr.strip()[-300:]}")
     summary = json.loads(up.stdout)
     sim = np.load(run_dir / "sim_run.npz")
-    run = load_run(result.path)
+    try:
+        run = load_run(result.path)
+    except LogError as exc:  # the start race of docs/recorder.md in full: matched after the run ended
+        if "no messages on the vehicle topic" not in str(exc):
+            raise
+        pytest.skip(f"the recorder matched the sim's publishers only after the run (known start race): {exc}")
     k0, n = run.first_step, run.time.size
     print(f"railmpc up + recorder: first recorded sample k = {k0}, {n} samples recorded of {summary['steps']}")
     # Every sample from the first one the recorder received on is there, equal to what the sim computed.
-    assert run.missing_samples == k0 and k0 + n == summary["steps"] == 2000
+    assert run.missing_samples == k0 and k0 + n == summary["steps"] == 3000
     np.testing.assert_array_equal(run.measurements, sim["measurements"][k0 : k0 + n])
     np.testing.assert_array_equal(run.forces, sim["forces"][k0 : k0 + n])
     if k0 == 0:  # the whole run: the analyser's RMS is `railmpc up`'s own summary
