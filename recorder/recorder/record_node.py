@@ -323,6 +323,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, stop)
     dds_profile = None if args.no_dds_profile else configure_dds()
     try:
+        if args.depth < 1:
+            raise ValueError(f"--depth {args.depth}: a subscription history holds at least 1 message")
+        if args.chunk_size < 1:
+            raise ValueError(f"--chunk-size {args.chunk_size}: must be a positive number of bytes")
+        if not 0 < args.max_chunk_age < float("inf"):
+            raise ValueError(f"--max-chunk-age {args.max_chunk_age}: must be a positive number of seconds")
         topics = topics_from_args(args)
         run_config = collect_run_config(args.run_config, args.meta, topics)
         run_config["dds_profile"] = dds_profile or ""
@@ -369,7 +375,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             recorder.drain()
             if time.monotonic() >= next_poll:
                 recorder.poll()
-                next_poll += POLL_PERIOD
+                next_poll = time.monotonic() + POLL_PERIOD
         # Drain what is still arriving: stop when quiet for DRAIN_QUIET s (or after DRAIN_MAX s).
         started = quiet_since = time.monotonic()
         while recorder.error is None and time.monotonic() - quiet_since < DRAIN_QUIET:
