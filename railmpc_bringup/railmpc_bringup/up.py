@@ -228,10 +228,10 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     exes = {node: executable(ws, pkg, node) for pkg, node in NODES}
     env = node_env(domain_id, args.discovery_range, ws)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range  # for our own listener
-    listener = DiagnosticsListener(domain_id)
-    procs: dict[str, subprocess.Popen[bytes]] = {}
     t_start = time.monotonic()
     recorder = start_recording(args, env, ws) if args.record else None  # first: it must see step 0
+    listener = DiagnosticsListener(domain_id)
+    procs: dict[str, subprocess.Popen[bytes]] = {}
     recording: dict[str, Any] | None = None
     try:
         for _, node in NODES:
@@ -300,7 +300,7 @@ def start_recording(args: argparse.Namespace, env: dict[str, str], ws: Path) -> 
     from recorder.control import start_recorder
 
     config = {key: getattr(args, key) for key in ("controller", "mode", "duration", "seed", "track", "params")}
-    config["node_params"] = list(args.param or []) if hasattr(args, "param") else []
+    config["node_params"] = [str(p) for p in args.param or []]
     return start_recorder(args.record, env=env, run_config=config, executable=executable(ws, "recorder", "record"))
 
 
@@ -341,7 +341,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="set a node parameter, e.g. controller:mpc_u_max=60000 (repeatable; see docs/ros.md)",
     )
     parser.add_argument(
-        "--record", metavar="DIR", help="record every topic to an MCAP file in DIR (recorder started first, stopped last)"
+        "--record", metavar="DIR", help="record every topic to an MCAP file in DIR (recorder first in, last out)"
     )
     parser.add_argument("--run-dir", metavar="DIR", help="where logs and the sim's results go (default: a temp dir)")
     parser.add_argument("--workspace", metavar="DIR", help="colcon workspace (default: this tree's ros2_ws)")
@@ -363,10 +363,15 @@ def _positive(text: str) -> float:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
+    from recorder.control import RecorderFailed
+
     try:
         result = run_up(args)
     except FileNotFoundError as exc:
         print(f"railmpc up: error: {exc}", file=sys.stderr)
+        return 2
+    except RecorderFailed as exc:  # e.g. an unwritable --record directory
+        print(f"railmpc up: error: --record {args.record}: {exc}", file=sys.stderr)
         return 2
     ok = result["steps"] > 0 and result["steps_expected"] == result["steps"]
     ok = ok and all(code == 0 for code in result["exit_codes"].values())
@@ -381,6 +386,8 @@ def cmd_up(args: argparse.Namespace) -> int:
             from railmpc_core.report import format_table
 
             print(format_table([(result["rms"]["controller"], result["rms"])]))
+        if result["record"] is not None:
+            print(f"recorded {result['record']['messages']} messages to {result['record']['path']}")
     if not ok:
         print(
             f"railmpc up: run incomplete (exit codes {result['exit_codes']}); logs in {result['run_dir']}",

@@ -7,7 +7,8 @@ Needs no ROS: the file is read with the `mcap` library's record reader and the C
   JointState stamped t_k (a repeated stamp, the lock-step sim's re-send, counts once);
 - u[k], the actuator force command answering m[k]: the `effort` of the actuator topic's JointState
   with the same stamp; where a stamp has no command (a real-time run that missed one), the force the
-  sim applied over that sample is used (suspension topic `effort` stamped t_{k+1}); none -> error;
+  sim applied over that sample is used (suspension topic `effort` stamped t_{k+1}); with neither, the
+  sample is left out like a lost m[k] (counted in `missing_samples`, a warning on stderr);
 - the RMS and 95 % confidence intervals of `railmpc_core.report.rms_of_run` (the batch means of
   `railmpc simulate`), after skipping the first S s (rounded to whole samples, as `simulate` does).
 
@@ -238,24 +239,23 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
         for _, msg in decode_messages(contents, roles["suspension"]):
             applied.setdefault(_stamp_ns(msg), np.asarray(msg.effort, dtype=float))
     forces = np.empty((stamps.size, 2))
+    keep = np.ones(stamps.size, dtype=bool)  # a sample whose force was lost is left out like a lost m[k]
     filled = 0
-    usable = stamps.size
     for i, s in enumerate(stamps):
         u = commands.get(int(s))
         if u is None:
             u = applied.get(int(s) + dt_ns)
-            filled += 1
+            filled += u is not None
         if u is None or u.shape != (2,):
-            if i == stamps.size - 1:  # the last sample's command may not have been recorded
-                usable = i
-                filled -= 1
-                break
-            raise LogError(
-                f"{contents.path}: no actuator force for the sample stamped {int(s)} ns "
-                f"(neither on {actuator_topic} nor on {roles.get('suspension', 'the suspension topic')})"
-            )
+            keep[i] = False
+            continue
         forces[i] = u
-    stamps, forces = stamps[:usable], forces[:usable]
+    if keep.sum() < 2:
+        raise LogError(
+            f"{contents.path}: no actuator forces for the samples on {vehicle_topic} "
+            f"(neither on {actuator_topic} nor on {roles.get('suspension', 'the suspension topic')})"
+        )
+    stamps, forces = stamps[keep], forces[keep]
     measurements = np.vstack([by_stamp[int(s)] for s in stamps])
     config = contents.metadata.get("railmpc", {})
     label = config.get("controller") or Path(path).stem

@@ -120,6 +120,31 @@ def test_repeated_stamps_count_once_and_missing_commands_use_the_applied_force(t
     assert series.filled_forces == sum(1 for k in range(m.shape[0]) if k % 7 == 3)
 
 
+def test_a_sample_whose_force_was_lost_twice_is_left_out_and_counted(tmp_path: Path) -> None:
+    """Best-effort topics can lose messages under load: a sample with neither its command nor the applied force
+    is left out of the RMS like a lost measurement, and reported in missing_samples."""
+    from recorder.mcap_writer import McapWriter
+    from synthetic import JOINT_STATE, ROLES, joint_state_cdr
+
+    m, u = sinusoid_run(12.0)
+    path = tmp_path / "lost.mcap"
+    dt_ns = 1_000_000
+    lost = {k for k in range(m.shape[0]) if k % 97 == 50}
+    with McapWriter(path, run_config={"contract_topics": json.dumps(ROLES)}) as w:
+        v, a, s = (w.add_topic(ROLES[r], JOINT_STATE) for r in ("vehicle", "actuator", "suspension"))
+        for k in range(m.shape[0]):
+            w.write(v, joint_state_cdr(k * dt_ns, [], position=m[k]), k * dt_ns, k * dt_ns)
+            if k not in lost:
+                w.write(a, joint_state_cdr(k * dt_ns, [], effort=u[k]), k * dt_ns, k * dt_ns)
+            if k - 1 not in lost:  # the sim's applied force u[k-1] is stamped t_k
+                w.write(s, joint_state_cdr(k * dt_ns, [], effort=u[k - 1] if k else [0, 0]), k * dt_ns, k * dt_ns)
+    series = load_run(path)
+    kept = [k for k in range(m.shape[0]) if k not in lost]
+    np.testing.assert_array_equal(series.measurements, m[kept])
+    np.testing.assert_array_equal(series.forces, u[kept])
+    assert series.missing_samples == len(lost) and "not in the log" in (series.coverage_warning() or "")
+
+
 def test_truncated_file_is_analysed_up_to_its_last_chunk(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     m, u = sinusoid_run()
     full = write_run(tmp_path / "full.mcap", m, u, DT)
