@@ -30,7 +30,7 @@ from railmpc_msgs_py.convert import (
     encode_diagnostics,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import HotLoop, run_node, set_realtime_priority, spin_in_thread, stop_thread
+from railmpc_msgs_py.runtime import HotLoop, quiet_gc, run_node, set_realtime_priority, spin_in_thread, stop_thread
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.utilities import ok as ros_ok
@@ -147,8 +147,10 @@ class ControllerNode(Node):
             while ros_ok():
                 time.sleep(0.05)
             return
-        if self.steps == 0 and self.p["realtime_priority"] > 0:  # again: DDS may have started threads since
-            set_realtime_priority(int(self.p["realtime_priority"]), self.get_logger())
+        if self.steps == 0 and self.p["mode"] == "realtime":
+            quiet_gc()
+            if self.p["realtime_priority"] > 0:  # again: DDS may have started threads since
+                set_realtime_priority(int(self.p["realtime_priority"]), self.get_logger())
             t0 = time.perf_counter()
         u = self.controller.step(meas.values)
         self.safety.command(meas.stamp_ns, u)

@@ -9,6 +9,7 @@ itself (the sim at the end of a run) calls `request_stop()`.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import threading
@@ -36,6 +37,14 @@ def request_stop() -> None:
 
 def stop_requested() -> bool:
     return _stop.is_set()
+
+
+def quiet_gc() -> None:
+    """For a real-time loop: move everything allocated so far (modules, the model, rclpy) out of the
+    cyclic collector's reach, so that its full collections stay short (they otherwise scan the whole heap,
+    milliseconds with numpy/scipy/rclpy loaded)."""
+    gc.collect()
+    gc.freeze()
 
 
 def set_realtime_priority(priority: int, logger: Any = None) -> bool:

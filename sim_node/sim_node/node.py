@@ -57,6 +57,7 @@ from railmpc_msgs_py.convert import (
 from railmpc_msgs_py.params import ParamSpec, declare
 from railmpc_msgs_py.runtime import (
     HotLoop,
+    quiet_gc,
     request_stop,
     run_node,
     set_realtime_priority,
@@ -336,6 +337,7 @@ class SimNode(Node):
     def realtime_main(self) -> None:
         try:
             if self.wait_for_graph():
+                quiet_gc()
                 self.realtime_loop()
         finally:
             self.finish()

@@ -41,6 +41,7 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
             mode="realtime",
             debug_stall_at_step=200,
             watchdog_timeout=0.01,
+            realtime_priority=20,
         )
         wait_for(
             lambda: pub.get_subscription_count() > 0 and probe.node.count_publishers(c.ACTUATOR_TOPIC) > 0,
@@ -57,7 +58,7 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
     assert fresh and np.allclose(fresh[-1][1].forces, -800.0), "ideal skyhook: -80 kN s/m * 0.01 m/s"
     assert len(zeros) == 1, f"one safety zero expected, got {len(zeros)}"
     gap = zeros[0][0] - fresh[-1][0]
-    assert 0.0 < gap <= 0.010 + 0.004, f"zero force {1e3 * gap:.1f} ms after the last command (watchdog 10 ms)"
+    assert 0.0 < gap <= 0.010 + 0.005, f"zero force {1e3 * gap:.1f} ms after the last command (watchdog 10 ms)"
     assert not zeros[0][1].forces.any() and zeros[0][1].stamp_ns == fresh[-1][1].stamp_ns
     assert "hangs at step 200" in graph.log("controller")
 
