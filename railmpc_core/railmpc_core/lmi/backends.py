@@ -30,7 +30,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint
-from railmpc_core.lmi.ipm import LmiBlock, LmiProblem
+from railmpc_core.lmi.ipm import LmiBlock, LmiProblem, WarmPoint
 from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
 
@@ -41,6 +41,7 @@ BACKENDS = ("ipm",)  # offered: pass the accuracy specification (tests/railmpc_c
 # Selectable for comparison (``railmpc bench lmi``), measured not to meet it on this LMI (docs/lmi.md):
 REFERENCE_BACKENDS = ("cvxpy", "clarabel", "cvxopt", "scs")
 ALL_BACKENDS = BACKENDS + REFERENCE_BACKENDS
+START_MU = 0.01  # ipm: every solve starts from the x0 = 0 iterate at mu = START_MU mu_0 (IpmBackend._starts)
 
 
 @dataclass
@@ -77,18 +78,37 @@ class IpmBackend:
         q = np.zeros(form.n_var + 1)
         q[-1] = 1.0
         self._phase1 = LmiProblem(q, blocks, self.structure)
+        self._start: WarmPoint | None = None
+        self._start1: WarmPoint | None = None
 
     def set_typical(self, v: Vector) -> None:
         """Scale the starting point by the blocks at a typical solution v (LmiProblem.set_start_scale)."""
         typical = self.form.blocks(*self.form.unpack(v), np.zeros(self.form.n))
         self.problem.set_start_scale(typical)
         self._phase1.set_start_scale(typical)
+        self._start = self._start1 = None
+        self._starts()
+
+    def _starts(self) -> tuple[WarmPoint | None, WarmPoint | None]:
+        """Starting points for every state: the iterates at mu = START_MU mu_0 of the solves at x0 = 0.
+
+        The dual constraints do not depend on x0 and the primal ones only through xi in (17h), so this
+        well-centred point is nearly feasible for any state (measured: 15 instead of 18 iterations)."""
+        if self._start is None:
+            f0 = self.form.f0_blocks_for(np.zeros(self.form.n))[0]
+            self.problem.set_f0(0, f0)
+            self._start = self.problem.solve(tol=self.tol, max_iter=self.max_iter, warm_mu=START_MU).warm
+            self._phase1.set_f0(0, f0)
+            self._start1 = self._phase1.solve(tol=1e-7, max_iter=self.max_iter, warm_mu=START_MU).warm
+        return self._start, self._start1
 
     def solve(self, x0: Vector) -> BackendResult:
         f = self.form
         t_start = time.perf_counter()
+        start = self._starts()[0]
         self.problem.set_f0(0, f.f0_blocks_for(x0)[0])  # only (17h) depends on x0
-        r = self.problem.solve(tol=self.tol, max_iter=self.max_iter, time_limit_s=self.time_limit_s, stall_exit=True)
+        r = self.problem.solve(tol=self.tol, max_iter=self.max_iter, time_limit_s=self.time_limit_s, warm=start,
+                               stall_exit=True)
         iterations = r.iterations
         stall = ""
         if r.status == "stalled":
@@ -123,8 +143,9 @@ class IpmBackend:
         "infeasible" when the dual bound of t is > 0 (a certificate: dual residual < 1e-6 and dual objective
         > 1e-6), "failed" when t < 0 was reached (the problem is strictly feasible, so the main solve failed),
         else "failed" as well. Stops as soon as one of the two is reached (sign_exit)."""
+        start = self._starts()[1]
         self._phase1.set_f0(0, self.form.f0_blocks_for(x0)[0])
-        r = self._phase1.solve(tol=1e-7, max_iter=self.max_iter, sign_exit=1e-6)
+        r = self._phase1.solve(tol=1e-7, max_iter=self.max_iter, warm=start, sign_exit=1e-6)
         if r.dres < 1e-6 and r.dobj > 1e-6:
             return "infeasible", r.dobj
         return "failed", r.pobj

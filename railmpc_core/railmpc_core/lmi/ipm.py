@@ -39,6 +39,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg.blas
 import scipy.linalg.lapack
 from numpy.typing import NDArray
 
@@ -93,6 +94,7 @@ class MatrixStructure:
 PAD = 2
 _potrf = scipy.linalg.lapack.dpotrf
 _potrs = scipy.linalg.lapack.dpotrs
+_symv = scipy.linalg.blas.dsymv
 DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibility and gap decide)
 STALL_STEPS, STALL_STEP, STALL_PRES = 4, 0.1, 1e-4  # stall_exit: primal steps below STALL_STEP in a row
 
@@ -363,8 +365,8 @@ class LmiProblem:
             return (min(1.0, fraction / -lp) if lp < 0 else 1.0), (min(1.0, fraction / -ld) if ld < 0 else 1.0)
 
         s, z = sz[0], sz[1]
-        rp = f0 + v @ fd - s  # updated as rp (1 - a_p), rd (1 - a_d) (exact for the Newton step); recomputed
-        rd = q - fd @ z  # before declaring convergence
+        rp = f0 + v @ fd - s  # updated as rp (1 - a_p), recomputed before declaring convergence
+        rd = q - fd @ z
         exact = True
         n_small = 0
         while n_iter < max_iter:
@@ -418,10 +420,17 @@ class LmiProblem:
                 status = "numerical_error"
                 break
             sinv = wz[0]
+
+            def solve_schur(b: Vector) -> Vector:
+                """M x = b with one step of iterative refinement (M is nearly singular at the end)."""
+                x: Vector = _potrs(cf, b, lower=0)[0]
+                x += _potrs(cf, b - _symv(1.0, schur, x, lower=0), lower=0)[0]
+                return x
+
             fz = q - rd
             zrw = fd @ wprod(z3, [rp[g.sl].reshape(g.shape1) for g in groups])
             # predictor: Rc = -ZS, Rc W = -Z
-            dv = _potrs(cf, -rd - zrw - fz, lower=0)[0]
+            dv = solve_schur(-rd - zrw - fz)
             d[0] = rp + dv @ fd
             zdw = wprod(z3, [x[0] for x in d4])
             d[1] = -z - 0.5 * (zdw + zdw[tperm])
@@ -431,7 +440,7 @@ class LmiProblem:
             # corrector: Rc W = sigma mu W - Z - dZa dSa W
             e = wprod([x[1] for x in d4], [x[0] for x in d4]).copy()
             smw = sigma * mu * sinv - z
-            dv = _potrs(cf, fd @ (smw - e) - rd - zrw, lower=0)[0]
+            dv = solve_schur(fd @ (smw - e) - rd - zrw)
             d[0] = rp + dv @ fd
             e += wprod(z3, [x[0] for x in d4])
             d[1] = smw - 0.5 * (e + e[tperm])
@@ -442,8 +451,8 @@ class LmiProblem:
             v = v + ap * dv
             steps[0, 0], steps[1, 0] = ap, ad
             sz += steps * d
-            rp *= 1.0 - ap
-            rd *= 1.0 - ad
+            rp *= 1.0 - ap  # exact: dS = rp + A(dv) is formed explicitly
+            rd = q - fd @ z  # A*(dZ) = rd holds only as well as the (nearly singular) Schur system is solved
             if not math.isfinite(float(v @ v)):
                 status = "numerical_error"
                 break
