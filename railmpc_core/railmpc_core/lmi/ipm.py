@@ -130,6 +130,14 @@ def _factor(schur: Matrix) -> Matrix | None:
     return None
 
 
+def _solve_schur(cf: Matrix, schur: Matrix, b: Vector) -> Vector:
+    """M x = b (cf: Cholesky factor of M, upper triangle of M used) with one step of iterative refinement: M is
+    nearly singular at the degenerate optimum, and without it the dual residual drifts."""
+    x: Vector = _potrs(cf, b, lower=0)[0]
+    x += _potrs(cf, b - _symv(1.0, schur, x, lower=0), lower=0)[0]
+    return x
+
+
 def _pad(b: LmiBlock, n: int) -> LmiBlock:
     k = n - b.F0.shape[0]
     if k == 0:
@@ -421,16 +429,10 @@ class LmiProblem:
                 break
             sinv = wz[0]
 
-            def solve_schur(b: Vector) -> Vector:
-                """M x = b with one step of iterative refinement (M is nearly singular at the end)."""
-                x: Vector = _potrs(cf, b, lower=0)[0]
-                x += _potrs(cf, b - _symv(1.0, schur, x, lower=0), lower=0)[0]
-                return x
-
             fz = q - rd
             zrw = fd @ wprod(z3, [rp[g.sl].reshape(g.shape1) for g in groups])
             # predictor: Rc = -ZS, Rc W = -Z
-            dv = solve_schur(-rd - zrw - fz)
+            dv = _solve_schur(cf, schur, -rd - zrw - fz)
             d[0] = rp + dv @ fd
             zdw = wprod(z3, [x[0] for x in d4])
             d[1] = -z - 0.5 * (zdw + zdw[tperm])
@@ -440,7 +442,7 @@ class LmiProblem:
             # corrector: Rc W = sigma mu W - Z - dZa dSa W
             e = wprod([x[1] for x in d4], [x[0] for x in d4]).copy()
             smw = sigma * mu * sinv - z
-            dv = solve_schur(fd @ (smw - e) - rd - zrw)
+            dv = _solve_schur(cf, schur, fd @ (smw - e) - rd - zrw)
             d[0] = rp + dv @ fd
             e += wprod(z3, [x[0] for x in d4])
             d[1] = smw - 0.5 * (e + e[tperm])
