@@ -78,6 +78,8 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
         "sim": {"mode": args.mode, "output_dir": str(run_dir)},
         "controller": {"controller": args.controller, "mode": args.mode, "driver": args.driver},
     }
+    if args.record:  # step 0 waits until the recorder is matched (vehicle: controller + recorder)
+        per_node["sim"].update(min_vehicle_subscribers=2, min_suspension_subscribers=1)
     if args.mode == "realtime":
         for name in ("sim", "controller", "track"):
             per_node[name]["realtime_priority"] = args.realtime_priority

@@ -29,6 +29,8 @@ sim:
     output_dir: ""  # write sim_run.npz and sim_summary.json here at the end (empty: none). read-only.
     exit_when_done: true  # exit after the last step. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
+    min_vehicle_subscribers: 1  # step 0 waits until the vehicle topic has this many matched subscribers (2: controller and recorder) [0, 100]. read-only.
+    min_suspension_subscribers: 0  # step 0 waits until the suspension topic has this many matched subscribers (1 with a recorder) [0, 100]. read-only.
 
 controller:
   ros__parameters:

@@ -98,8 +98,25 @@ PARAMS = (
     ParamSpec("output_dir", "", "write sim_run.npz and sim_summary.json here at the end (empty: none)", True),
     ParamSpec("exit_when_done", True, "exit after the last step", read_only=True),
     ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
+    ParamSpec(
+        "min_vehicle_subscribers",
+        1,
+        "step 0 waits until the vehicle topic has this many matched subscribers (2: controller and recorder)",
+        read_only=True,
+        low=0,
+        high=100,
+    ),
+    ParamSpec(
+        "min_suspension_subscribers",
+        0,
+        "step 0 waits until the suspension topic has this many matched subscribers (1 with a recorder)",
+        read_only=True,
+        low=0,
+        high=100,
+    ),
 )
 ZERO = np.zeros(N_INPUTS)
+START_SETTLE = 1.0  # s between the writers' matches and step 0 when a recorder is awaited
 
 
 class SimNode(Node):
@@ -146,6 +163,7 @@ class SimNode(Node):
         self.t_first: float | None = None  # monotonic time the first step completed
         self.t_last: float | None = None
         self.t_published = time.monotonic()
+        self.ready_since: float | None = None  # when subscribers_ready() first held (before step 0)
         self.t_waiting = time.monotonic()
 
         self.track_buf: dict[int, np.ndarray] = {}
@@ -177,7 +195,8 @@ class SimNode(Node):
         self.get_logger().info(f"{self.mode}: {self.n} steps of {self.dt:g} s")
         if self.mode == "lockstep":
             self.create_timer(c.RESEND_PERIOD / 2, self.on_lockstep_timer)
-            self.publish_step()
+            if self.subscribers_ready():  # else the timer publishes step 0 once they are
+                self.publish_step()
         else:
             sys.setswitchinterval(0.0002)  # the 1 kHz thread gets the GIL back promptly from the executor's
             if p["realtime_priority"] > 0:
@@ -287,8 +306,25 @@ class SimNode(Node):
         with self.lock:
             self._on_lockstep_timer()
 
+    def subscribers_ready(self) -> bool:
+        """Before step 0: the matched subscribers the run must have (a recorder must not miss m[0]).
+
+        The counts are the writers' side of the match; a best-effort reader drops what arrives before it
+        has matched the writer in turn, so when more than the controller is awaited the sim lets that
+        reverse direction settle for START_SETTLE s after the counts are reached."""
+        ready = (
+            self.pub_vehicle.get_subscription_count() >= self.p["min_vehicle_subscribers"]
+            and self.pub_susp.get_subscription_count() >= self.p["min_suspension_subscribers"]
+        )
+        if not ready or (self.p["min_vehicle_subscribers"] <= 1 and self.p["min_suspension_subscribers"] == 0):
+            self.ready_since = None
+            return ready
+        if self.ready_since is None:
+            self.ready_since = time.monotonic()
+        return time.monotonic() - self.ready_since >= START_SETTLE
+
     def _on_lockstep_timer(self) -> None:
-        if self.finished:
+        if self.finished or (self.k == 0 and self.t_first is None and not self.subscribers_ready()):
             return
         now = time.monotonic()
         if self.cmd_for_k is None and self.t_first is not None and now - self.t_waiting > self.lockstep_timeout:
@@ -339,6 +375,9 @@ class SimNode(Node):
             if self.wait_for_graph():
                 quiet_gc()
                 self.realtime_loop()
+        except Exception:
+            if ros_ok() and not stop_requested():
+                raise  # a real fault; a stop (SIGINT/SIGTERM) mid-publish is not one
         finally:
             self.finish()
 
@@ -348,6 +387,7 @@ class SimNode(Node):
         while time.monotonic() < deadline and ros_ok() and not stop_requested():
             connected = (
                 self.pub_vehicle.get_subscription_count() > 0
+                and self.subscribers_ready()
                 and self.sub_cmd.get_publisher_count() > 0
                 and self.sub_track.get_publisher_count() > 0
             )
@@ -442,13 +482,19 @@ class SimNode(Node):
             tmp.write_text(json.dumps(summary, indent=1))
             tmp.replace(path / "sim_summary.json")
         self.publish_diagnostics()
-        self.get_logger().info(f"done: {summary['steps']} steps, {summary['steps_per_s']:.0f} steps/s")
+        done = f"done: {summary['steps']} steps, {summary['steps_per_s']:.0f} steps/s"
+        if ros_ok():
+            self.get_logger().info(done)
+        else:  # stopped by a signal: rosout is gone
+            print(f"[sim] {done}", file=sys.stderr, flush=True)
         if self.p["exit_when_done"] and self.mode == "lockstep":  # after a moment: let /diagnostics out
             self.create_timer(0.3, request_stop)
         elif self.p["exit_when_done"]:
             request_stop()  # run() lingers 0.3 s
 
     def publish_diagnostics(self) -> None:
+        if not ros_ok():
+            return  # stopping: the context is gone
         values: dict[str, object] = {"step": self.k, "steps": self.n, "finished": self.finished, **self.counters}
         values.update(self.rejections.as_values())
         level = "warn" if self.rejections.total or self.counters["command_timeouts"] else "ok"
