@@ -9,7 +9,9 @@ with residuals rp = F(v) - S, rd = q - <F, Z>, W = S^-1 and the complementarity 
     dS = rp + sum_j dv_j F_j,   dZ = sym((Rc - Z dS) W),
     M dv = <F_i, Rc W> - <F_i, Z rp W> - rd_i,   M_ij = <F_i, W F_j Z>   (Schur complement, SPD)
 
-Predictor Rc = -ZS; corrector Rc = sigma mu I - ZS - dZa dSa, sigma = (mu_aff/mu)^3. Steps keep S, Z
+Predictor Rc = -ZS; corrector Rc = sigma mu I - ZS - dZa dSa, sigma = (mu_aff/mu)^3, mu_aff at the
+predictor direction with the previous iteration's step lengths (the exact predictor step lengths cost one
+more eigenvalue computation per iteration and gave the same median iteration count). Steps keep S, Z
 positive definite (fraction step_fraction of the largest step, from the eigenvalues of L^-1 dS L^-T).
 
 Cost. All blocks live in one flat buffer (blocks of equal size stacked, blocks at most PAD smaller padded),
@@ -377,6 +379,7 @@ class LmiProblem:
         rd = q - fd @ z
         exact = True
         n_small = 0
+        ap = ad = 1.0
         while n_iter < max_iter:
             mu = float(s @ z) / ntot
             if n_iter == 0:
@@ -436,7 +439,10 @@ class LmiProblem:
             d[0] = rp + dv @ fd
             zdw = wprod(z3, [x[0] for x in d4])
             d[1] = -z - 0.5 * (zdw + zdw[tperm])
-            apa, ada = max_steps(step_fraction)
+            if n_iter == 1:
+                apa, ada = max_steps(step_fraction)
+            else:  # the last step lengths: saves one eigenvalue computation per iteration (same median count)
+                apa, ada = ap, ad
             mu_aff = float((s + apa * d[0]) @ (z + ada * d[1])) / ntot
             sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
             # corrector: Rc W = sigma mu W - Z - dZa dSa W
