@@ -7,7 +7,8 @@ documented values u_max = 60 kN, defl_max = 60 mm. A solve is a success when it 
 (19)-(20) margins (check_constraints, in the paper's variables) are >= -1e-6 and alpha^2 is not below the
 unconstrained optimum; for the reference backends also alpha^2 within 1e-4 of the default backend's.
 States outside every admissible ellipsoid are reported as "certified_infeasible" (phase-1 problem,
-min t s.t. F(v) + t I >= 0, with a dual bound t > 0) and left out of success_rate_feasible.
+min t s.t. F(v) + t I >= 0, with a dual bound t > 0) and left out of success_rate_feasible and of the
+*_feasible_ms latencies (p50/p99/max_ms are over all binding states, these included).
 Baseline: (17)-(20) exactly as printed, cvxpy + Clarabel, on the same states.
 """
 
@@ -91,6 +92,7 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     out["certificate"] = summary(lat_us, ok, len(cert_states), "us")
     # SDP path, default backend, every binding state
     lat, ok = [], 0
+    lat_feasible: list[float] = []
     ref_alpha: list[float | None] = []
     iters: list[int] = []
     statuses: dict[str, int] = {}
@@ -104,11 +106,15 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
         ref_alpha.append(r.alpha2 if good else None)
         iters.append(r.iterations)
         statuses[r.status] = statuses.get(r.status, 0) + 1
+        if r.status != "infeasible":
+            lat_feasible.append(lat[-1])
     infeasible = statuses.get("infeasible", 0)  # certified by the phase-1 problem (dual bound of t > 0)
     feasible = len(binding) - infeasible
     sdp = {DEFAULT_BACKEND: {**summary(lat, ok, len(binding), "ms"),
                              "iterations_p50": pct([float(i) for i in iters], 50), "statuses": statuses,
                              "certified_infeasible": infeasible,
+                             "p50_feasible_ms": pct(lat_feasible, 50), "p99_feasible_ms": pct(lat_feasible, 99),
+                             "max_feasible_ms": max(lat_feasible) if lat_feasible else math.nan,
                              "success_rate_feasible": ok / feasible if feasible else math.nan}}
     k = min(args.reference_states, len(binding))
     sdp[DEFAULT_BACKEND + "_first_k"] = summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")
@@ -150,7 +156,10 @@ def cmd_bench_lmi(args: argparse.Namespace) -> int:
     lines = [f"{out['states']} states (seed {out['seed']}), constraints bind on {100 * out['binding_fraction']:.0f} %",
              f"certificate: p50 {c['p50_us']:.1f} us, p99 {c['p99_us']:.1f} us, success {c['success']}/{c['n']}"]
     for name, s in out["sdp"].items():
-        extra = f" ({s['certified_infeasible']} certified infeasible)" if "certified_infeasible" in s else ""
+        extra = ""
+        if "certified_infeasible" in s:
+            extra = (f" ({s['certified_infeasible']} certified infeasible; feasible states: p50 "
+                     f"{s['p50_feasible_ms']:.1f} ms, p99 {s['p99_feasible_ms']:.1f} ms)")
         lines.append(f"sdp {name:14s}: p50 {s['p50_ms']:8.1f} ms, p99 {s['p99_ms']:8.1f} ms, "
                      f"success {s['success']}/{s['n']}{extra}")
     if "baseline_cvxpy_paper" in out:
