@@ -42,3 +42,24 @@ def test_lockstep_run_equals_core_simulation(controller: str, tmp_path: Path) ->
     assert diag["controller"]["steps"] == n and diag["controller"]["rejected_total"] == 0
     assert diag["sim"]["rejected_total"] == 0 and diag["track"]["rejected_total"] == 0
     assert diag["controller"]["clamped"] == 0 and diag["controller"]["slew_limited"] == 0
+
+
+def test_a_node_that_fails_ends_the_run_at_once(tmp_path: Path) -> None:
+    import json
+    import subprocess
+    import time
+
+    from tests.railmpc_bringup.graph import VENV, ros_env
+
+    domain = next_domain()
+    t0 = time.monotonic()
+    done = subprocess.run(
+        [str(VENV / "bin" / "railmpc"), "up", "--driver", "nope", "--duration", "60", "--domain-id", str(domain),
+         "--run-dir", str(tmp_path), "--json"],
+        env=ros_env(domain), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 1 and time.monotonic() - t0 < 45.0
+    out = json.loads(done.stdout)
+    assert out["exit_codes"]["controller"] == 2 and out["steps"] < 60000
+    assert "no actuator driver 'nope'" in (tmp_path / "controller.log").read_text()
+    assert "controller exited early" in done.stderr
