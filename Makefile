@@ -11,9 +11,9 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export PYTHONDONTWRITEBYTECODE := 1
 export OPENBLAS_NUM_THREADS := 1
 
-DURATION ?= 60
+DURATION ?= 40
 SEED ?= 1
-CONTROLLERS ?= passive,skyhook
+CONTROLLERS ?= passive,skyhook,mpc
 
 .PHONY: setup test lint demo bench clean
 
@@ -53,7 +53,7 @@ lint: setup
 	cd railmpc_core && ../$(BIN)/mypy railmpc_core
 
 demo: setup
-	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)
+	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)$(if $(OUT), --out $(OUT))
 
 bench: setup
 	$(BIN)/python bench/bench_simulate.py

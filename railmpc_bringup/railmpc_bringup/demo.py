@@ -30,7 +30,7 @@ from railmpc_core.report import ACC_KEYS, END_KEYS, format_table
 from railmpc_bringup import up
 
 DEFAULT_CONTROLLERS = "passive,skyhook,mpc"
-DEFAULT_DURATION = 60.0
+DEFAULT_DURATION = 40.0
 DEFAULT_SKIP = 5.0
 GROUPS = (("acc_pctg", ACC_KEYS), ("defl_mm", END_KEYS))
 
