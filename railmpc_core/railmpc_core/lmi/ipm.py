@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg.blas
 import scipy.linalg.lapack
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 Matrix = NDArray[np.float64]
@@ -193,6 +194,8 @@ class LmiProblem:
             self.eye[g.sl] = np.broadcast_to(np.eye(g.n), g.shape1).ravel()
             perm[g.sl] = perm[g.sl].reshape(g.shape1).transpose(0, 2, 1).ravel()
         self.tperm = perm
+        self.fd_sp = sp.csr_matrix(self.fd)  # ~6 % dense: the sparse products are ~2x faster here
+        self.fdt_sp = sp.csr_matrix(self.fd.T)
         self.start_scale = self.eye.copy()  # S0 = init D, Z0 = init D^-1 (diagonal D, see set_start_scale)
         self.start_scale_inv = self.eye.copy()
         self.structure = structure
@@ -281,7 +284,7 @@ class LmiProblem:
             for g, fdg in zip(self.groups, self.fdense, strict=True):
                 blk = wz[:, g.sl].reshape(g.shape2)
                 g_buf[:, g.sl] = (blk[0] @ fdg @ blk[1]).reshape(nd, -1)
-            cols = self.fd @ g_buf.T  # (m, nd)
+            cols = self.fd_sp @ g_buf.T  # (m, nd)
             out[:, self.dense] = cols
             out[self.dense, :] = cols.T
         st = self.structure
@@ -333,7 +336,8 @@ class LmiProblem:
 
         Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed."""
         t_start = time.perf_counter()
-        q, fd, f0, groups, tperm = self.q, self.fd, self.f0, self.groups, self.tperm
+        q, f0, groups, tperm = self.q, self.f0, self.groups, self.tperm
+        fd, fdt = self.fd_sp, self.fdt_sp  # adjoint: fd @ flat; operator: fdt @ v
         m, nbuf, ntot = self.m, self.N, self.ntot
         if warm is None:
             v = np.zeros(m)
@@ -357,6 +361,7 @@ class LmiProblem:
         w3 = [wz[0, g.sl].reshape(g.shape1) for g in groups]
         t3 = [tmp[g.sl].reshape(g.shape1) for g in groups]
         z3 = [x[1] for x in sz4]
+        ds3, dz3 = [x[0] for x in d4], [x[1] for x in d4]
         ci: list[Matrix] = [np.empty(g.shape2) for g in groups]  # [chol(S)^-1, chol(Z)^-1] per group
 
         def wprod(a3: Sequence[Matrix], b3: Sequence[Matrix]) -> Matrix:
@@ -376,7 +381,7 @@ class LmiProblem:
             return (min(1.0, fraction / -lp) if lp < 0 else 1.0), (min(1.0, fraction / -ld) if ld < 0 else 1.0)
 
         s, z = sz[0], sz[1]
-        rp = f0 + v @ fd - s  # updated as rp (1 - a_p), recomputed before declaring convergence
+        rp = f0 + fdt @ v - s  # updated as rp (1 - a_p), recomputed before declaring convergence
         rd = q - fd @ z
         exact = True
         n_small = 0
@@ -409,7 +414,7 @@ class LmiProblem:
                 if exact:
                     status = "optimal"
                     break
-                rp = f0 + v @ fd - s
+                rp = f0 + fdt @ v - s
                 rd = q - fd @ z
                 exact = True
                 n_iter -= 1
@@ -433,12 +438,11 @@ class LmiProblem:
                 break
             sinv = wz[0]
 
-            fz = q - rd
             zrw = fd @ wprod(z3, [rp[g.sl].reshape(g.shape1) for g in groups])
-            # predictor: Rc = -ZS, Rc W = -Z
-            dv = _solve_schur(cf, schur, -rd - zrw - fz)
-            d[0] = rp + dv @ fd
-            zdw = wprod(z3, [x[0] for x in d4])
+            # predictor: Rc = -ZS, Rc W = -Z: rhs -rd - <F, Z rp W> - <F, Z> = -q - <F, Z rp W>
+            dv = _solve_schur(cf, schur, -q - zrw)
+            d[0] = rp + fdt @ dv
+            zdw = wprod(z3, ds3)
             d[1] = -z - 0.5 * (zdw + zdw[tperm])
             if n_iter == 1:
                 apa, ada = max_steps(step_fraction)
@@ -447,11 +451,11 @@ class LmiProblem:
             mu_aff = float((s + apa * d[0]) @ (z + ada * d[1])) / ntot
             sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
             # corrector: Rc W = sigma mu W - Z - dZa dSa W
-            e = wprod([x[1] for x in d4], [x[0] for x in d4]).copy()
+            e = wprod(dz3, ds3).copy()
             smw = sigma * mu * sinv - z
             dv = _solve_schur(cf, schur, fd @ (smw - e) - rd - zrw)
-            d[0] = rp + dv @ fd
-            e += wprod(z3, [x[0] for x in d4])
+            d[0] = rp + fdt @ dv
+            e += wprod(z3, ds3)
             d[1] = smw - 0.5 * (e + e[tperm])
             ap, ad = max_steps(step_fraction)
             if log is not None:
