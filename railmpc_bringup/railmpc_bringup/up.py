@@ -80,6 +80,7 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
     }
     if args.record:  # step 0 waits until the recorder is matched (vehicle: controller + recorder)
         per_node["sim"].update(min_vehicle_subscribers=2, min_suspension_subscribers=1)
+        per_node["track"]["min_track_subscribers"] = 2
     if args.mode == "realtime":
         for name in ("sim", "controller", "track"):
             per_node[name]["realtime_priority"] = args.realtime_priority

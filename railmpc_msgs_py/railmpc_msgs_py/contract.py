@@ -123,6 +123,7 @@ SAFETY_FRAME = "safety"  # header.frame_id of a zero commanded by the safety lay
 LOOKAHEAD = 8  # samples the track node may publish ahead of the newest step it saw
 STEP_EVERY = LOOKAHEAD // 2  # the sim publishes /railmpc/step at every STEP_EVERY-th step (and when waiting)
 RESEND_PERIOD = 0.02  # s of wall time the lock-step sim waits before re-publishing a step
+START_SETTLE = 1.0  # s a publisher waits after its awaited subscribers (e.g. a recorder) matched, before step 0
 
 CONTROL_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,

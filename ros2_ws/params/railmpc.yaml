@@ -15,6 +15,7 @@ track:
     lookahead: 8  # samples published ahead of the sim's step [1, 8]. read-only.
     realtime_priority: 0  # SCHED_FIFO priority of the process (0: normal scheduling) [0, 99]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
+    min_track_subscribers: 1  # the first sample waits until the track topic has this many matched subscribers (2: sim and recorder) [0, 100]. read-only.
 
 sim:
   ros__parameters:

@@ -116,7 +116,6 @@ PARAMS = (
     ),
 )
 ZERO = np.zeros(N_INPUTS)
-START_SETTLE = 1.0  # s between the writers' matches and step 0 when a recorder is awaited
 
 
 class SimNode(Node):
@@ -311,7 +310,7 @@ class SimNode(Node):
 
         The counts are the writers' side of the match; a best-effort reader drops what arrives before it
         has matched the writer in turn, so when more than the controller is awaited the sim lets that
-        reverse direction settle for START_SETTLE s after the counts are reached."""
+        reverse direction settle for c.START_SETTLE s after the counts are reached."""
         ready = (
             self.pub_vehicle.get_subscription_count() >= self.p["min_vehicle_subscribers"]
             and self.pub_susp.get_subscription_count() >= self.p["min_suspension_subscribers"]
@@ -321,7 +320,7 @@ class SimNode(Node):
             return ready
         if self.ready_since is None:
             self.ready_since = time.monotonic()
-        return time.monotonic() - self.ready_since >= START_SETTLE
+        return time.monotonic() - self.ready_since >= c.START_SETTLE
 
     def _on_lockstep_timer(self) -> None:
         if self.finished or (self.k == 0 and self.t_first is None and not self.subscribers_ready()):

@@ -39,6 +39,14 @@ PARAMS = (
     ),
     ParamSpec("realtime_priority", 0, "SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99),
     ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
+    ParamSpec(
+        "min_track_subscribers",
+        1,
+        "the first sample waits until the track topic has this many matched subscribers (2: sim and recorder)",
+        read_only=True,
+        low=0,
+        high=100,
+    ),
 )
 
 
@@ -52,6 +60,8 @@ class TrackNode(Node):
         self.w = self.track.inputs()
         self.clock = SampleClock.from_seconds(vehicle.sample_time)
         self.lookahead = int(p["lookahead"])
+        self.min_subscribers = int(p["min_track_subscribers"])
+        self.ready_since: float | None = None
         self.sent = -1  # highest sample index published
         self.resent = 0
         self.rejections = Rejections(self.get_logger())
@@ -78,6 +88,8 @@ class TrackNode(Node):
         except MessageError as err:
             self.rejections.note(err)
             return
+        if self.sent < 0 and not self.subscribers_ready():
+            return  # the sim re-sends its step until we answer
         n = len(self.w)
         if repeat:  # the sim is still waiting: re-send what it may have lost
             for j in range(k, min(self.sent, n - 1) + 1):
@@ -86,6 +98,18 @@ class TrackNode(Node):
         for j in range(max(self.sent + 1, k), min(k + self.lookahead, n - 1) + 1):
             self.pub.publish(encode_track(self.clock.stamp(j), self.w[j]))
             self.sent = j
+
+    def subscribers_ready(self) -> bool:
+        """Before the first sample: the matched subscribers awaited (a recorder must not miss w[0]); with more
+        than the sim awaited, the reader side gets c.START_SETTLE s to match in turn (see sim_node)."""
+        if self.pub.get_subscription_count() < self.min_subscribers:
+            self.ready_since = None
+            return False
+        if self.min_subscribers <= 1:
+            return True
+        if self.ready_since is None:
+            self.ready_since = time.monotonic()
+        return time.monotonic() - self.ready_since >= c.START_SETTLE
 
     def publish_diagnostics(self) -> None:
         values = {"samples": len(self.w), "published": self.sent + 1, "resent": self.resent}
