@@ -49,7 +49,7 @@ test: setup lint
 	$(BIN)/python -m pytest -q tests
 
 lint: setup
-	$(BIN)/ruff check --output-format concise railmpc_core tests bench
+	$(BIN)/ruff check --output-format concise .
 	cd railmpc_core && ../$(BIN)/mypy railmpc_core
 
 demo: setup
