@@ -8,7 +8,8 @@ documented values u_max = 60 kN, defl_max = 60 mm. A solve is a success when it 
 unconstrained optimum; for the reference backends also alpha^2 within 1e-4 of the default backend's.
 States outside every admissible ellipsoid are reported as "certified_infeasible" (phase-1 problem,
 min t s.t. F(v) + t I >= 0, with a dual bound t > 0) and left out of success_rate_feasible and of the
-*_feasible_ms latencies (p50/p99/max_ms are over all binding states, these included).
+*_feasible_ms latencies (p50/p99/max_ms are over all binding states, these included); *_cpu_ms: the same
+solves in thread CPU time (wall time minus the time the shared machine ran other processes).
 Baseline: (17)-(20) exactly as printed, cvxpy + Clarabel, on the same states.
 """
 
@@ -93,14 +94,16 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     # SDP path, default backend, every binding state
     lat, ok = [], 0
     lat_feasible: list[float] = []
+    cpu: list[float] = []  # thread CPU time: the same solves without the waits for the other processes' CPU
     ref_alpha: list[float | None] = []
     iters: list[int] = []
     statuses: dict[str, int] = {}
     for x in binding:
         solver.reset()
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.thread_time()
         r = solver.solve(x)
         lat.append((time.perf_counter() - t) * 1e3)
+        cpu.append((time.thread_time() - tc) * 1e3)
         good = verified(solver, x, r)
         ok += good
         ref_alpha.append(r.alpha2 if good else None)
@@ -115,6 +118,7 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
                              "certified_infeasible": infeasible,
                              "p50_feasible_ms": pct(lat_feasible, 50), "p99_feasible_ms": pct(lat_feasible, 99),
                              "max_feasible_ms": max(lat_feasible) if lat_feasible else math.nan,
+                             "p50_cpu_ms": pct(cpu, 50), "p99_cpu_ms": pct(cpu, 99),
                              "success_rate_feasible": ok / feasible if feasible else math.nan}}
     k = min(args.reference_states, len(binding))
     sdp[DEFAULT_BACKEND + "_first_k"] = summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")
