@@ -216,8 +216,9 @@ def absolute_paths(args: argparse.Namespace) -> None:
         value = getattr(args, key)
         if value:
             setattr(args, key, str(Path(value).resolve()))
-    if args.track.startswith("csv:") and len(args.track) > 4:
-        args.track = "csv:" + str(Path(args.track[4:]).resolve())
+    for prefix in ("csv:", "replay:"):
+        if args.track.startswith(prefix) and len(args.track) > len(prefix):
+            args.track = prefix + str(Path(args.track[len(prefix) :]).resolve())
 
 
 def run_up(args: argparse.Namespace) -> dict[str, Any]:
@@ -252,6 +253,10 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
             dead = [n for n, p in procs.items() if n != "sim" and p.poll() is not None]
             if dead:  # a node died before the run ended: no point waiting for the sim
                 print(f"railmpc up: {', '.join(dead)} exited early; see {run_dir}", file=sys.stderr)
+                for node in dead:  # its own last words: usually the one-line error naming the bad value
+                    lines = (run_dir / f"{node}.log").read_text(errors="replace").strip().splitlines()
+                    if lines:
+                        print(f"railmpc up: {node}: {lines[-1]}", file=sys.stderr)
                 break
             time.sleep(0.05)
         t_done = time.monotonic()
@@ -315,7 +320,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=_positive, default=2.0, metavar="S", help="run length in s (default: 2)")
     parser.add_argument("--seed", type=int, default=1, metavar="N", help="random track seed (default: 1)")
     parser.add_argument(
-        "--track", default="random", help="random | gradient | dip | crest | csv:FILE (default: random)"
+        "--track",
+        default="random",
+        help="random | gradient | dip | crest | csv:FILE | replay:RUN.mcap (the track input of a recorded run) "
+        "(default: random)",
     )
     parser.add_argument("--params", metavar="FILE", help="vehicle parameter YAML (default: the shipped set)")
     parser.add_argument(

@@ -9,7 +9,7 @@
 track:
   ros__parameters:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
-    track: "random"  # track spec: random | gradient | dip | crest | csv:FILE. read-only.
+    track: "random"  # track spec: random | gradient | dip | crest | csv:FILE | replay:RUN.mcap. read-only.
     duration: 2.0  # run length, s [0.001, 100000.0]. read-only.
     seed: 1  # random track seed (numpy PCG64) [0, 2147483647]. read-only.
     lookahead: 8  # samples published ahead of the sim's step [1, 8]. read-only.

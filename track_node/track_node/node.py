@@ -1,7 +1,8 @@
 """track node: the core's track generator (railmpc_core.track.make_track) on /railmpc/track.
 
 The whole track w[0..n-1] is generated at start from (track, duration, seed, vehicle_params), exactly as
-`railmpc simulate` generates it. The node is paced by the sim: on every /railmpc/step stamped t_k it
+`railmpc simulate` generates it, or read from a recorded run (`track: replay:RUN.mcap`).
+The node is paced by the sim: on every /railmpc/step stamped t_k it
 publishes the samples up to k + lookahead it has not sent yet; a repeated step stamp (the sim is
 waiting, a sample may have been lost) re-sends w[k..]. So the sim always holds w[k] when it needs it,
 in lock-step and in real time, and the reliable track stream is never more than `lookahead` ahead.
@@ -11,8 +12,10 @@ from __future__ import annotations
 
 import time
 
-from railmpc_core.params import load_params
-from railmpc_core.track import TRACK_KINDS, make_track
+import numpy as np
+from railmpc_core.errors import ConfigError
+from railmpc_core.params import VehicleParams, load_params
+from railmpc_core.track import TRACK_KINDS, Track, make_track
 from railmpc_msgs_py.convert import (
     MessageError,
     Rejections,
@@ -31,7 +34,7 @@ from railmpc_msgs_py import contract as c
 NODE_NAME = "track"
 PARAMS = (
     ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
-    ParamSpec("track", "random", f"track spec: {' | '.join(TRACK_KINDS)}", read_only=True),
+    ParamSpec("track", "random", f"track spec: {' | '.join(TRACK_KINDS)} | replay:RUN.mcap", read_only=True),
     ParamSpec("duration", 2.0, "run length, s", read_only=True, low=0.001, high=1e5),
     ParamSpec("seed", 1, "random track seed (numpy PCG64)", read_only=True, low=0, high=2**31 - 1),
     ParamSpec(
@@ -50,13 +53,43 @@ PARAMS = (
 )
 
 
+REPLAY = "replay:"
+
+
+def replayed_track(path: str, vehicle: VehicleParams, duration: float, source: str) -> Track:
+    """The track input w[k] of a recorded run (its /railmpc/track samples), for k = 0 .. duration/dt - 1.
+
+    The log must hold every sample of that span, stamped k dt at this vehicle's dt, so that a new controller
+    is driven by exactly the old run's input; anything else is a ConfigError naming the file."""
+    from recorder.analyse import LogError
+    from recorder.replay import recorded_track
+
+    dt = vehicle.sample_time
+    try:
+        stamps, w = recorded_track(path)
+    except (LogError, OSError) as exc:
+        raise ConfigError(f"{source}: replay:{path}: {exc}") from None
+    n = int(round(duration / dt))
+    expected = np.arange(n, dtype=np.int64) * int(round(dt * 1e9))
+    if stamps.size < n or not np.array_equal(stamps[:n], expected):
+        have = int(np.searchsorted(stamps, expected[-1], side="right")) if stamps.size else 0
+        raise ConfigError(
+            f"{source}: replay:{path} holds {stamps.size} track samples, {have} of the {n} needed "
+            f"(t = 0 .. {(n - 1) * dt:g} s every {dt:g} s); record the run with `railmpc up --record`"
+        )
+    return Track(leading=w[:n, 0].copy(), trailing=w[:n, 1].copy(), dt=dt, description=f"replay of {path}")
+
+
 class TrackNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         p = declare(self, PARAMS)
         source = f"node '{NODE_NAME}' parameter"
         vehicle = load_params(p["vehicle_params"] or None)
-        self.track = make_track(p["track"], vehicle, p["duration"], p["seed"], source=f"{source} 'track'")
+        if p["track"].startswith(REPLAY):
+            self.track = replayed_track(p["track"][len(REPLAY) :], vehicle, p["duration"], f"{source} 'track'")
+        else:
+            self.track = make_track(p["track"], vehicle, p["duration"], p["seed"], source=f"{source} 'track'")
         self.w = self.track.inputs()
         self.clock = SampleClock.from_seconds(vehicle.sample_time)
         self.lookahead = int(p["lookahead"])
