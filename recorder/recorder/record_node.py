@@ -117,6 +117,21 @@ def message_class(type_name: str) -> Any:
         raise ValueError(f"message type {type_name!r} is not installed for Python: {exc}") from None
 
 
+def qos_profile(spec: TopicSpec, depth: int) -> Any:
+    """The rclpy QoS of `spec` (reliability, durability) with a keep-last history of `depth`."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = spec.reliability == "reliable"
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if spec.durability == "transient_local"
+        else DurabilityPolicy.VOLATILE,
+    )
+
+
 def type_hash_from_share(type_name: str, writer: McapWriter) -> str:
     """RIHS01 hash of a type from its installed `<Type>.json` (next to the `.msg`), or '' if absent."""
     try:
@@ -134,7 +149,6 @@ class Recorder:
     """Raw subscriptions on `topics` feeding `writer`; the ROS side of the recorder."""
 
     def __init__(self, node: Any, writer: McapWriter, topics: Sequence[TopicSpec], depth: int = DEFAULT_DEPTH) -> None:
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         self.node = node
         self.writer = writer
@@ -145,16 +159,7 @@ class Recorder:
         self._subscriptions: list[Any] = []
         self._stores: list[Any] = []
         for spec in self.topics:
-            qos = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST,
-                depth=depth,
-                reliability=ReliabilityPolicy.RELIABLE
-                if spec.reliability == "reliable"
-                else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL
-                if spec.durability == "transient_local"
-                else DurabilityPolicy.VOLATILE,
-            )
+            qos = qos_profile(spec, depth)
             msg_type = message_class(spec.type_name)
             store = self._store_for(spec)
             self._stores.append(store)

@@ -35,6 +35,7 @@ NS_PER_S = 1_000_000_000
 DEFAULT_LOOKAHEAD = 8
 DEFAULT_STEP_TOPIC = "/railmpc/step"
 DEFAULT_TRACK_TOPIC = "/railmpc/track"
+REPLAY_DEPTH = 1000  # publisher history: a slow subscriber of a reliable topic must not lose the replay
 
 
 @dataclass(frozen=True)
@@ -167,10 +168,9 @@ def publish(
     lookahead: int,
 ) -> int:
     import rclpy
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
-    from recorder.record_node import message_class
+    from recorder.record_node import message_class, qos_profile
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.ALL)
     node = rclpy.create_node("railmpc_replay")
@@ -179,16 +179,7 @@ def publish(
     counts = {t.name: 0 for t in plan}
     try:
         for t in plan:
-            qos = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST,
-                depth=1000,
-                reliability=ReliabilityPolicy.RELIABLE
-                if t.reliability == "reliable"
-                else ReliabilityPolicy.BEST_EFFORT,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL
-                if t.durability == "transient_local"
-                else DurabilityPolicy.VOLATILE,
-            )
+            qos = qos_profile(t, REPLAY_DEPTH)
             publishers[channels[t.name].id] = node.create_publisher(message_class(t.type_name), t.name, qos)
         deadline = time.monotonic() + args.wait_subscribers
         while time.monotonic() < deadline and any(p.get_subscription_count() == 0 for p in publishers.values()):
