@@ -124,6 +124,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--wait-subscribers", type=float, default=5.0, metavar="S", help="wait up to S s for subscribers first"
     )
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout: messages per topic")
 
 
 def _contract_defaults() -> tuple[str, str, int]:
@@ -193,7 +194,12 @@ def publish(
     except KeyboardInterrupt:
         pass
     finally:
-        sys.stdout.write(json.dumps({"published": counts}) + "\n")
+        if getattr(args, "json", False):
+            sys.stdout.write(json.dumps({"published": counts}) + "\n")
+        else:
+            sys.stdout.write(
+                f"published {sum(counts.values())} messages: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + "\n"
+            )
         sys.stdout.flush()
         node.destroy_node()
         rclpy.try_shutdown()

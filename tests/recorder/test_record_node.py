@@ -193,7 +193,8 @@ def test_replayed_log_recorded_again_gives_the_same_rms(tmp_path: Path, ros_env:
     topics = [f"{t}:sensor_msgs/msg/JointState:best_effort" for t in ("/railmpc/vehicle", "/railmpc/actuator")]
     rec = start_recorder(tmp_path / "again.mcap", env=ros_env, topics=topics, run_config={"controller": "replayed"})
     replay = subprocess.run(
-        [sys.executable, "-m", "recorder.replay", str(original), "--topics", "/railmpc/vehicle", "/railmpc/actuator"],
+        [sys.executable, "-m", "recorder.replay", str(original), "--topics", "/railmpc/vehicle", "/railmpc/actuator",
+         "--json"],
         env=ros_env,
         capture_output=True,
         text=True,
