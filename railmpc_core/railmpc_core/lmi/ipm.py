@@ -14,9 +14,13 @@ predictor direction with the previous iteration's step lengths (the exact predic
 more eigenvalue computation per iteration and gave the same median iteration count). Steps keep S, Z
 positive definite (fraction step_fraction of the largest step, from the eigenvalues of L^-1 dS L^-T).
 
+rp is updated as (1 - step) rp (exact: dS is formed from rp) and recomputed before convergence is declared;
+rd is recomputed each iteration, and M dv = b is solved with one step of iterative refinement (M is nearly
+singular at the degenerate optimum of the LMI-MPC problem).
+
 Cost. All blocks live in one flat buffer (blocks of equal size stacked, blocks at most PAD smaller padded),
-so residuals, adjoints and updates are one matrix-vector product or one elementwise call each. The Schur
-matrix is the expensive part; two ways of forming it:
+so residuals, adjoints and updates are one (sparse) matrix-vector product or one elementwise call each. The
+Schur matrix is the expensive part; two ways of forming it:
 
 - dense variables j: M[:, j] = <F_i, W F_j Z> for all i (two batched products per block size, then one
   matrix product with the stacked F);
@@ -28,9 +32,9 @@ matrix is the expensive part; two ways of forming it:
                   + [kron(V_s'ZU_t, U_s'WV_t) + kron(V_s'WU_t, U_s'ZV_t)] K
 
   (from tr(U_s E_i V_s' W U_t E_j V_t' Z) etc.), i.e. products of the small matrices C_b'WC_b and C_b'ZC_b
-  with C_b = [U_1 .. U_T V_1 .. V_T], summed by one matrix product, then mapped to the variables by the
-  duplication pattern of X. For this LMI that is ~0.2 Mflop instead of ~10 (tests check it against the
-  dense formula).
+  with C_b = [U_1 V_1 .. U_T V_T], summed over blocks and term pairs by two matrix products, then gathered
+  to the variables (upper triangle) by the duplication pattern of X. For this LMI that is ~0.2 Mflop
+  instead of ~10 (tests check it against the dense formula).
 """
 
 from __future__ import annotations
