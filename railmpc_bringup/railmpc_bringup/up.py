@@ -144,6 +144,7 @@ class DiagnosticsListener:
         self.node.create_subscription(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, self._on, c.DIAGNOSTICS_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._stop = threading.Event()
         self.thread = threading.Thread(target=self._spin, daemon=True)
         self.thread.start()
 
@@ -154,7 +155,7 @@ class DiagnosticsListener:
             self.received[key] = time.monotonic()
 
     def _spin(self) -> None:
-        while self.context.ok():
+        while not self._stop.is_set() and self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.1)
             except Exception:  # noqa: BLE001 - context shut down under us
@@ -166,6 +167,10 @@ class DiagnosticsListener:
             time.sleep(0.05)
 
     def close(self) -> None:
+        """Stop the spin thread first, then tear down: destroying the node under a spinning executor can
+        abort the process at exit ("terminate called without an active exception")."""
+        self._stop.set()
+        self.thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.context.try_shutdown()
