@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 from railmpc_core.controllers.base import LinearController, Vector
+from railmpc_core.lmi.backends import BACKENDS
 from railmpc_core.measurement import STATE
 from railmpc_core.params import VehicleParams
 from railmpc_core.track import white_noise_intensity
@@ -38,7 +39,13 @@ PARAMS = (
     ParamSpec("mpc_wbar", 0.5, "disturbance bound ||w||_2, m/s", read_only=True, low=1e-9, high=1e3),
     ParamSpec("mpc_u_max", 0.0, "force constraint per actuator, N (0: off)", read_only=True, low=0.0, high=1e7),
     ParamSpec("mpc_defl_max", 0.0, "secondary deflection constraint, m (0: off)", read_only=True, low=0.0, high=1.0),
-    ParamSpec("mpc_backend", "ipm", "SDP backend (railmpc_core.lmi.backends)", read_only=True),
+    ParamSpec(
+        "mpc_backend",
+        "ipm",
+        "SDP backend: those that pass the accuracy tests (railmpc_core.lmi.backends.BACKENDS)",
+        read_only=True,
+        choices=BACKENDS,
+    ),
     ParamSpec("mpc_max_gain_age", 250, "realtime: an SDP gain is fresh for this many samples", True, 1, 100000),
 )
 

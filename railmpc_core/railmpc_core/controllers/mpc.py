@@ -114,7 +114,7 @@ def mpc_config_from_args(args: argparse.Namespace, base: MpcConfig | None = None
 
 def add_mpc_options(parser: argparse.ArgumentParser) -> None:
     """--gamma2 --q1 --q2 --r1 --wbar --u-max --defl-max --constraints --backend --no-certificate."""
-    from railmpc_core.lmi.backends import ALL_BACKENDS
+    from railmpc_core.lmi.backends import BACKENDS
 
     def num(text: str) -> float:
         try:
@@ -135,8 +135,9 @@ def add_mpc_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--constraints", action="store_true",
                    help=f"switch both constraints on at the documented values (u_max = {SUGGESTED_U_MAX:g} N, "
                    f"defl_max = {SUGGESTED_DEFL_MAX:g} m) unless given")
-    g.add_argument("--backend", choices=ALL_BACKENDS,
-                   help="SDP backend (default: ipm; the others are reference solvers, see docs/lmi.md)")
+    g.add_argument("--backend", choices=BACKENDS,
+                   help="SDP backend, among those that pass the accuracy tests (default: ipm; reference solvers for "
+                   "comparison: railmpc bench lmi --backends, docs/lmi.md)")
     g.add_argument("--no-certificate", action="store_true", help="always solve the SDP (no oracle fast path)")
 
 
