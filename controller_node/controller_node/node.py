@@ -101,7 +101,9 @@ class ControllerNode(Node):
         except DriverError as exc:
             raise ValueError(str(exc)) from None
         limits = SafetyLimits(p["max_force"], p["max_slew_rate"], p["watchdog_timeout"])
-        self.safety = SafeActuator(self.driver, limits, self.get_logger(), safety_zero_applied=p["mode"] == "realtime")
+        self.safety = SafeActuator(
+            self.driver, limits, self.get_logger(), safety_zero_applied=p["mode"] == "realtime", dt=self.dt
+        )
         self.rejections = Rejections(self.get_logger())
         self.guard = StampGuard(c.VEHICLE_TOPIC)
         self.steps = 0

@@ -6,8 +6,9 @@
 2. while the emergency stop is latched, zero force is written whatever was asked;
 3. each force is clamped to [-max_force, max_force] (N);
 4. the change from the previous output is limited to max_slew_rate * (t_k - t_prev) (N/s; t from the
-   stamps, i.e. sample time, so a lock-step run is deterministic); a value inside the limits passes
-   through unchanged to the bit;
+   stamps, i.e. sample time, so a lock-step run is deterministic); where there is no previous command to
+   measure from (the first one, the first after a watchdog zero or an e-stop) the gap is one sample dt,
+   so the force ramps up from zero; a value inside the limits passes through unchanged to the bit;
 5. a repeated stamp (the sim re-asked for step k) re-sends the output already computed for it.
 
 The watchdog is a thread of its own (so it still runs when the control loop hangs in Python code): when
@@ -55,8 +56,11 @@ class SafeActuator:
         logger: Any = None,
         clock: Callable[[], float] = time.monotonic,
         safety_zero_applied: bool = True,
+        dt: float = 1e-3,
     ) -> None:
+        """dt: the sample period (s), the slew gap when there is no previous command to measure from."""
         limits.check()
+        self.dt_ns = int(round(dt * 1e9))
         # False in lock-step: the lock-step sim never applies a safety zero (it waits for the step's command),
         # so the slew reference stays the last command and the data do not depend on wall time.
         self.safety_zero_applied = safety_zero_applied
@@ -129,8 +133,9 @@ class SafeActuator:
         if np.abs(u).max() > lim.max_force:
             out = np.clip(u, -lim.max_force, lim.max_force)
             self.counters["clamped"] += 1
-        if self.prev_stamp is not None and stamp_ns > self.prev_stamp:
-            step = lim.max_slew_rate * (stamp_ns - self.prev_stamp) * 1e-9
+        gap_ns = self.dt_ns if self.prev_stamp is None else stamp_ns - self.prev_stamp
+        if gap_ns > 0:
+            step = lim.max_slew_rate * gap_ns * 1e-9
             delta = out - self.prev_out
             if np.abs(delta).max() > step:
                 out = self.prev_out + np.clip(delta, -step, step)
@@ -138,8 +143,8 @@ class SafeActuator:
         return out
 
     def _safety_zero(self) -> None:
-        if self.safety_zero_applied:
-            self.prev_out = ZERO.copy()
+        if self.safety_zero_applied:  # the actuator now holds zero: the next command ramps up from it
+            self.prev_out, self.prev_stamp = ZERO.copy(), None
         self.driver.write_forces(SAFETY_STAMP, ZERO.copy())
 
     # ---- emergency stop --------------------------------------------------------------------------
@@ -149,13 +154,14 @@ class SafeActuator:
                 self.logger.warning("emergency stop engaged: zero force until reset")
             self.latched = True
             self.counters["estops"] += 1
-            self.prev_out = ZERO.copy()
+            self.prev_out, self.prev_stamp = ZERO.copy(), None
             self.driver.emergency_stop()
 
     def reset_estop(self) -> None:
         with self.lock:
             self.latched = False
             self.cached = None
+            self.driver.release_estop()
             if self.logger is not None:
                 self.logger.info("emergency stop reset")
 

@@ -20,7 +20,7 @@ from controller_node.can_protocol import (
     encode_command,
     encode_status,
 )
-from controller_node.drivers.base import load_driver
+from controller_node.drivers.base import DriverError, load_driver
 from controller_node.drivers.can import CanDriver
 from controller_node.safety import SafeActuator, SafetyLimits
 
@@ -119,6 +119,36 @@ def test_emergency_stop_frame(rig: tuple[CanDriver, CanActuatorSim]) -> None:
     driver.emergency_stop()
     assert any(lead == 3000.0 for _, lead, _ in sim.history) or sim.commands < 2
     wait_for(lambda: sim.applied == (0.0, 0.0) and sim.estop, 1.0, "zero force on ESTOP")
+
+
+def test_latched_estop_keeps_the_estop_bit_until_reset(rig: tuple[CanDriver, CanActuatorSim]) -> None:
+    """While the e-stop is latched the loop keeps commanding (zero): every frame must still carry ESTOP,
+    so the rig sees the emergency stop until an operator resets it."""
+    driver, sim = rig
+    safe = SafeActuator(driver, SafetyLimits(max_force=5000.0, max_slew_rate=1e9, watchdog_timeout=1.0))
+    safe.start()
+    try:
+        safe.command(0, [1000.0, 1000.0])
+        safe.engage_estop()
+        for k in range(1, 20):
+            safe.command(k * 1_000_000, [1000.0, 1000.0])
+            time.sleep(0.001)
+        wait_for(lambda: sim.commands >= 20, 1.0, "the latched commands")
+        assert sim.estop and sim.applied == (0.0, 0.0)
+        safe.reset_estop()
+        for k in range(20, 40):
+            safe.command(k * 1_000_000, [1000.0, 1000.0])
+            time.sleep(0.001)
+        wait_for(lambda: sim.applied == (1000.0, 1000.0) and not sim.estop, 1.0, "force again after the reset")
+    finally:
+        safe.stop()
+
+
+def test_a_force_limit_beyond_the_frame_range_is_refused() -> None:
+    driver = load_driver("can")
+    channel = f"railmpc-test-{next(_CHANNELS)}"
+    with pytest.raises(DriverError, match="max_force = 900000 N exceeds what a command frame carries"):
+        driver.configure(None, {"can_interface": "virtual", "can_channel": channel, "max_force": 9e5})
 
 
 def test_safety_layer_watchdog_over_can(rig: tuple[CanDriver, CanActuatorSim]) -> None:

@@ -28,10 +28,27 @@ def test_values_inside_the_limits_pass_to_the_bit() -> None:
 
 def test_clamp_and_slew() -> None:
     safe, driver = make(max_slew_rate=2e5)  # 200 N per ms
-    assert safe.command(0, [5000.0, -5000.0]).tolist() == [1000.0, -1000.0]  # first command: clamp only
-    assert safe.command(1 * MS, [0.0, 0.0]).tolist() == [800.0, -800.0]  # 200 N in 1 ms
-    assert safe.command(3 * MS, [0.0, 0.0]).tolist() == [400.0, -400.0]  # 400 N in 2 ms
-    assert safe.counters["clamped"] == 1 and safe.counters["slew_limited"] == 2
+    # First command: clamped to 1000 N, and ramped up from rest over one sample (dt = 1 ms) like any other.
+    assert safe.command(0, [5000.0, -5000.0]).tolist() == [200.0, -200.0]
+    assert safe.command(1 * MS, [5000.0, -5000.0]).tolist() == [400.0, -400.0]  # 200 N in 1 ms
+    assert safe.command(3 * MS, [0.0, 0.0]).tolist() == [0.0, 0.0]  # 400 N allowed in 2 ms
+    assert safe.counters["clamped"] == 2 and safe.counters["slew_limited"] == 2
+
+
+def test_after_a_watchdog_zero_the_force_ramps_up_from_zero_over_one_sample() -> None:
+    """A long stall must not turn into a step: the gap since the last command is not slew allowance."""
+    safe, driver = make(max_slew_rate=2e5, watchdog_timeout=0.01)
+    safe.start()
+    try:
+        safe.command(0, [100.0, 100.0])
+        t0 = time.monotonic()
+        while safe.counters["watchdog_trips"] == 0 and time.monotonic() - t0 < 1.0:
+            time.sleep(0.0005)
+        assert safe.counters["watchdog_trips"] == 1
+        out = safe.command(500 * MS, [1000.0, -1000.0])  # back after 0.5 s
+        assert out.tolist() == [200.0, -200.0]
+    finally:
+        safe.stop()
 
 
 def test_repeated_stamp_resends_the_same_output() -> None:

@@ -69,6 +69,9 @@ class ActuatorDriver(ABC):
         """Zero force immediately (the safety layer keeps it latched)."""
         self.write_forces(-1, np.zeros(2))
 
+    def release_estop(self) -> None:  # noqa: B027 - optional hook
+        """The emergency stop was reset: commands may move the actuators again."""
+
     def deactivate(self) -> None:  # noqa: B027 - optional hook
         """Stop commanding and release the hardware."""
 

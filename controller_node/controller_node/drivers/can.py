@@ -21,6 +21,7 @@ from railmpc_msgs_py.params import ParamSpec, declare
 from controller_node.can_protocol import (
     COMMAND_OFFSET,
     DEFAULT_BASE_ID,
+    FORCE_MAX,
     STATUS_OFFSET,
     CanFrameError,
     Command,
@@ -72,6 +73,11 @@ class CanDriver(ActuatorDriver):
             self.bus = can.Bus(**kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as exc:
             raise DriverError(f"can driver: cannot open {kwargs}: {exc}") from None
+        max_force = float(params.get("max_force", 0.0))
+        if max_force > FORCE_MAX:
+            raise DriverError(
+                f"can driver: max_force = {max_force:g} N exceeds what a command frame carries (+-{FORCE_MAX:.1f} N)"
+            )
         base = int(values["can_base_id"])
         self.command_id, self.status_id = base + COMMAND_OFFSET, base + STATUS_OFFSET
         self.notifier = can.Notifier(self.bus, [self._on_frame], timeout=0.01)
@@ -106,8 +112,10 @@ class CanDriver(ActuatorDriver):
         self._send(0.0, 0.0)
 
     def write_forces(self, stamp_ns: int, forces: Vector) -> None:
-        self.estop = False if stamp_ns >= 0 else self.estop
-        self._send(float(forces[0]), float(forces[1]))
+        self._send(float(forces[0]), float(forces[1]))  # ESTOP stays set in every frame until release_estop
+
+    def release_estop(self) -> None:
+        self.estop = False
 
     def emergency_stop(self) -> None:
         self.estop = True
