@@ -95,6 +95,17 @@ def summary_table(runs: list[dict[str, Any]]) -> str:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    """The demo; a run that fails (a node, the recorder, a log) is one line on stderr and exit status 1."""
+    from recorder.analyse import LogError
+
+    try:
+        return run_demo(args)
+    except (RuntimeError, FileNotFoundError, LogError) as exc:
+        sys.stderr.write(f"railmpc demo: error: {exc}\n")
+        return 1
+
+
+def run_demo(args: argparse.Namespace) -> int:
     from recorder.analyse import analyse_run, load_run, run_json
     from recorder.figures import write_figures
 

@@ -233,25 +233,27 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
     run_dir = Path(args.run_dir) if args.run_dir else Path(tempfile.mkdtemp(prefix="railmpc-up-"))
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "sim_summary.json").unlink(missing_ok=True)
+    for stale in ("sim_summary.json", "sim_run.npz"):  # a reused --run-dir must not report an older run
+        (run_dir / stale).unlink(missing_ok=True)
     exes = {node: executable(ws, pkg, node) for pkg, node in NODES}
     env = node_env(domain_id, args.discovery_range, ws)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range  # for our own listener
     t_start = time.monotonic()
     recorder = start_recording(args, env, ws) if args.record else None  # first: it must see step 0
-    listener = DiagnosticsListener(domain_id)
+    listener: DiagnosticsListener | None = None
     procs: dict[str, subprocess.Popen[bytes]] = {}
     recording: dict[str, Any] | None = None
     try:
+        listener = DiagnosticsListener(domain_id)
         for _, node in NODES:
-            log = open(run_dir / f"{node}.log", "wb")  # noqa: SIM115 - closed with the process
-            procs[node] = subprocess.Popen(
-                [str(exes[node]), *node_args(args, node, run_dir, ros_params)],
-                env=env,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                cwd=run_dir,
-            )
+            with open(run_dir / f"{node}.log", "wb") as log:  # the child keeps its own descriptor
+                procs[node] = subprocess.Popen(
+                    [str(exes[node]), *node_args(args, node, run_dir, ros_params)],
+                    env=env,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    cwd=run_dir,
+                )
         timeout = args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration
         deadline = time.monotonic() + timeout
         while procs["sim"].poll() is None and time.monotonic() < deadline:
@@ -269,9 +271,12 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
         listener.wait_fresh(others, t_done, timeout=3.0)
     finally:
         codes = {node: stop(proc) for node, proc in reversed(list(procs.items()))}
-        if recorder is not None:  # last: after every node has stopped publishing
-            recording = recorder.stop().to_json()
-        listener.close()
+        try:
+            if recorder is not None:  # last: after every node has stopped publishing
+                recording = recorder.stop().to_json()
+        finally:
+            if listener is not None:
+                listener.close()
     summary_path = run_dir / "sim_summary.json"
     sim = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     diag = {node: counters(values) for node, values in sorted(listener.latest.items())}
@@ -282,11 +287,12 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     rms = None
     run_file = run_dir / "sim_run.npz"
     if run_file.exists():
-        data = np.load(run_file)
-        rms = rms_json(controller_name, data["measurements"], data["forces"])
+        with np.load(run_file) as data:
+            rms = rms_json(controller_name, data["measurements"], data["forces"])
     from railmpc_core.params import load_params
+    from railmpc_core.track import n_samples
 
-    expected = int(round(args.duration / load_params(args.params).sample_time))
+    expected = n_samples(args.duration, load_params(args.params).sample_time)
     return {
         "controller": args.controller,
         "mode": args.mode,

@@ -69,6 +69,8 @@ def rms_with_ci(series: Vector, batches: int = DEFAULT_BATCHES) -> tuple[Vector,
 
 def rms_of_run(controller: str, measurements: Vector, forces: Vector, skip: int = 0) -> RmsResult:
     """RMS with confidence intervals of a run: m[k] (n, 15) and u[k] (n, 2), skipping `skip` samples."""
+    if skip < 0:
+        raise ValueError(f"skip = {skip} samples must not be negative")
     m, u = measurements[skip:], forces[skip:]
     acc, ci_acc = rms_with_ci(m[:, ACCELERATIONS])
     defl, ci_defl = rms_with_ci(m[:, DEFLECTIONS])

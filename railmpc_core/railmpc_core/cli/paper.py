@@ -8,6 +8,7 @@ import time
 from typing import Any
 
 from railmpc_core.cli.common import add_vehicle_options, emit, finite_float, vehicle_params
+from railmpc_core.cli.rms_commands import check_run_span
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import ControllerOptions, make_controller
 from railmpc_core.controllers.mpc import MpcConfig, MpcController
@@ -27,6 +28,7 @@ def table2_configs(gamma2: float = 1000.0) -> list[tuple[str, MpcConfig]]:
 
 def cmd_paper(args: argparse.Namespace) -> int:
     p = vehicle_params(args)
+    check_run_span(args.duration, args.skip, p.sample_time)
     model = discrete_model(p)
     track = random_track(p, args.duration, args.seed)
     controllers: list[tuple[str, Controller]] = [

@@ -17,7 +17,7 @@ from railmpc_core.cli.common import (
 )
 from railmpc_core.errors import ConfigError
 from railmpc_core.predict import predict_rms
-from railmpc_core.report import RmsResult, format_table
+from railmpc_core.report import DEFAULT_BATCHES, RmsResult, format_table
 from railmpc_core.simulate import ENGINES, simulate
 from railmpc_core.track import TRACK_KINDS, make_track
 from railmpc_core.vehicle import discrete_model
@@ -55,8 +55,7 @@ class ProgressBar:
 
 def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str, Any]]:
     p = vehicle_params(args)
-    if not args.duration > 2 * args.skip:
-        raise ConfigError(f"--duration {args.duration:g} s must exceed twice --skip {args.skip:g} s")
+    check_run_span(args.duration, args.skip, p.sample_time)
     track = make_track(args.track, p, args.duration, args.seed)
     controller = controller_from_args(name, args, p)
     start = time.perf_counter()
@@ -67,6 +66,18 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     if callable(stats):  # the LMI-MPC: which path produced each sample's gain
         info["controller_stats"] = stats()
     return run.rms(args.skip), info
+
+
+def check_run_span(duration: float, skip: float, dt: float) -> None:
+    """--duration and --skip leave enough samples for the batch-means confidence intervals."""
+    if skip < 0:
+        raise ConfigError(f"--skip {skip:g} s must not be negative")
+    if not duration > 2 * skip:
+        raise ConfigError(f"--duration {duration:g} s must exceed twice --skip {skip:g} s")
+    if round((duration - skip) / dt) < 2 * DEFAULT_BATCHES:
+        raise ConfigError(
+            f"--duration {duration:g} s after --skip {skip:g} s leaves too few samples for {DEFAULT_BATCHES} batches"
+        )
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
