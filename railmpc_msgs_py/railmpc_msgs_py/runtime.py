@@ -13,7 +13,8 @@ import gc
 import os
 import sys
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
@@ -24,6 +25,7 @@ from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 from rclpy.utilities import ok as ros_ok
 
+from railmpc_msgs_py.contract import START_SETTLE
 from railmpc_msgs_py.convert import MessageError
 
 CONFIG_EXIT = 2
@@ -187,3 +189,25 @@ class HotLoop:
 
 def _never_called(msg: Any) -> None:  # pragma: no cover - the hot loop takes the messages itself
     raise AssertionError("a hot subscription was spun by an executor")
+
+
+class SubscriberGate:
+    """Holds a node's first sample until each of its publishers has its awaited matched subscribers.
+
+    The counts are the writers' side of the match; a best-effort reader drops what arrives before it has
+    matched the writer in turn, so with `settle` (subscribers awaited beyond the graph's own, e.g. a
+    recorder) the gate opens START_SETTLE s after the counts are first all reached."""
+
+    def __init__(self, awaited: Sequence[tuple[Any, int]], settle: bool) -> None:
+        self.awaited, self.settle = list(awaited), settle
+        self.since: float | None = None
+
+    def ready(self) -> bool:
+        if any(publisher.get_subscription_count() < n for publisher, n in self.awaited):
+            self.since = None
+            return False
+        if not self.settle:
+            return True
+        if self.since is None:
+            self.since = time.monotonic()
+        return time.monotonic() - self.since >= START_SETTLE

@@ -57,6 +57,7 @@ from railmpc_msgs_py.convert import (
 from railmpc_msgs_py.params import ParamSpec, declare
 from railmpc_msgs_py.runtime import (
     HotLoop,
+    SubscriberGate,
     quiet_gc,
     request_stop,
     run_node,
@@ -162,7 +163,6 @@ class SimNode(Node):
         self.t_first: float | None = None  # monotonic time the first step completed
         self.t_last: float | None = None
         self.t_published = time.monotonic()
-        self.ready_since: float | None = None  # when subscribers_ready() first held (before step 0)
         self.t_waiting = time.monotonic()
 
         self.track_buf: dict[int, np.ndarray] = {}
@@ -179,6 +179,9 @@ class SimNode(Node):
         self.pub_susp = self.create_publisher(
             c.JointState, c.SUSPENSION_TOPIC, c.CONTROL_QOS, event_callbacks=pub_events
         )
+        # m[0] waits for the controller, and for a recorder when one is awaited (railmpc up --record)
+        awaited = [(self.pub_vehicle, p["min_vehicle_subscribers"]), (self.pub_susp, p["min_suspension_subscribers"])]
+        self.start_gate = SubscriberGate(awaited, settle=awaited[0][1] > 1 or awaited[1][1] > 0)
         self.pub_step = self.create_publisher(c.Header, c.STEP_TOPIC, c.STEP_QOS, event_callbacks=pub_events)
         self.pub_clock = self.create_publisher(c.Clock, c.CLOCK_TOPIC, c.CLOCK_QOS, event_callbacks=pub_events)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
@@ -194,7 +197,7 @@ class SimNode(Node):
         self.get_logger().info(f"{self.mode}: {self.n} steps of {self.dt:g} s")
         if self.mode == "lockstep":
             self.create_timer(c.RESEND_PERIOD / 2, self.on_lockstep_timer)
-            if self.subscribers_ready():  # else the timer publishes step 0 once they are
+            if self.start_gate.ready():  # else the timer publishes step 0 once they are
                 self.publish_step()
         else:
             sys.setswitchinterval(0.0002)  # the 1 kHz thread gets the GIL back promptly from the executor's
@@ -305,25 +308,8 @@ class SimNode(Node):
         with self.lock:
             self._on_lockstep_timer()
 
-    def subscribers_ready(self) -> bool:
-        """Before step 0: the matched subscribers the run must have (a recorder must not miss m[0]).
-
-        The counts are the writers' side of the match; a best-effort reader drops what arrives before it
-        has matched the writer in turn, so when more than the controller is awaited the sim lets that
-        reverse direction settle for c.START_SETTLE s after the counts are reached."""
-        ready = (
-            self.pub_vehicle.get_subscription_count() >= self.p["min_vehicle_subscribers"]
-            and self.pub_susp.get_subscription_count() >= self.p["min_suspension_subscribers"]
-        )
-        if not ready or (self.p["min_vehicle_subscribers"] <= 1 and self.p["min_suspension_subscribers"] == 0):
-            self.ready_since = None
-            return ready
-        if self.ready_since is None:
-            self.ready_since = time.monotonic()
-        return time.monotonic() - self.ready_since >= c.START_SETTLE
-
     def _on_lockstep_timer(self) -> None:
-        if self.finished or (self.k == 0 and self.t_first is None and not self.subscribers_ready()):
+        if self.finished or (self.k == 0 and self.t_first is None and not self.start_gate.ready()):
             return
         now = time.monotonic()
         if self.cmd_for_k is None and self.t_first is not None and now - self.t_waiting > self.lockstep_timeout:
@@ -386,7 +372,7 @@ class SimNode(Node):
         while time.monotonic() < deadline and ros_ok() and not stop_requested():
             connected = (
                 self.pub_vehicle.get_subscription_count() > 0
-                and self.subscribers_ready()
+                and self.start_gate.ready()
                 and self.sub_cmd.get_publisher_count() > 0
                 and self.sub_track.get_publisher_count() > 0
             )

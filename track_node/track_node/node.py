@@ -26,7 +26,7 @@ from railmpc_msgs_py.convert import (
     encode_track,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import run_node, set_realtime_priority
+from railmpc_msgs_py.runtime import SubscriberGate, run_node, set_realtime_priority
 from rclpy.node import Node
 
 from railmpc_msgs_py import contract as c
@@ -93,8 +93,6 @@ class TrackNode(Node):
         self.w = self.track.inputs()
         self.clock = SampleClock.from_seconds(vehicle.sample_time)
         self.lookahead = int(p["lookahead"])
-        self.min_subscribers = int(p["min_track_subscribers"])
-        self.ready_since: float | None = None
         self.sent = -1  # highest sample index published
         self.resent = 0
         self.rejections = Rejections(self.get_logger())
@@ -102,6 +100,9 @@ class TrackNode(Node):
         self.pub = self.create_publisher(
             c.JointState, c.TRACK_TOPIC, c.TRACK_QOS, event_callbacks=c.hot_publisher_events()
         )
+        # w[0] waits for the sim, and for a recorder when one is awaited (railmpc up --record)
+        min_subscribers = int(p["min_track_subscribers"])
+        self.start_gate = SubscriberGate([(self.pub, min_subscribers)], settle=min_subscribers > 1)
         self.create_subscription(
             c.Header, c.STEP_TOPIC, self.on_step, c.STEP_QOS, event_callbacks=c.hot_subscription_events()
         )
@@ -121,7 +122,7 @@ class TrackNode(Node):
         except MessageError as err:
             self.rejections.note(err)
             return
-        if self.sent < 0 and not self.subscribers_ready():
+        if self.sent < 0 and not self.start_gate.ready():
             return  # the sim re-sends its step until we answer
         n = len(self.w)
         if repeat:  # the sim is still waiting: re-send what it may have lost
@@ -131,18 +132,6 @@ class TrackNode(Node):
         for j in range(max(self.sent + 1, k), min(k + self.lookahead, n - 1) + 1):
             self.pub.publish(encode_track(self.clock.stamp(j), self.w[j]))
             self.sent = j
-
-    def subscribers_ready(self) -> bool:
-        """Before the first sample: the matched subscribers awaited (a recorder must not miss w[0]); with more
-        than the sim awaited, the reader side gets c.START_SETTLE s to match in turn (see sim_node)."""
-        if self.pub.get_subscription_count() < self.min_subscribers:
-            self.ready_since = None
-            return False
-        if self.min_subscribers <= 1:
-            return True
-        if self.ready_since is None:
-            self.ready_since = time.monotonic()
-        return time.monotonic() - self.ready_since >= c.START_SETTLE
 
     def publish_diagnostics(self) -> None:
         values = {"samples": len(self.w), "published": self.sent + 1, "resent": self.resent}
