@@ -86,6 +86,12 @@ class ControllerNode(Node):
         self.p = p
         vehicle = load_params(p["vehicle_params"] or None)
         self.dt = vehicle.sample_time
+        try:
+            self.driver: ActuatorDriver = load_driver(p["driver"], f"node '{NODE_NAME}' parameter 'driver'")
+            self.driver.configure(self, dict(p))
+        except DriverError as exc:
+            raise ValueError(str(exc)) from None
+        # the controller after the driver: a driver that fails then leaves no LMI solver process behind
         self.controller: Any
         if p["controller"] == "mpc" and p["mode"] == "realtime":
             self.controller = RealtimeMpc(vehicle, p)  # the SDP runs in a process of its own
@@ -95,11 +101,6 @@ class ControllerNode(Node):
             options = ControllerOptions(skyhook_gain=p["skyhook_gain"], skyhook_corner_hz=p["skyhook_corner_hz"])
             self.controller = make_controller(p["controller"], vehicle, options)
         self.controller.reset()
-        try:
-            self.driver: ActuatorDriver = load_driver(p["driver"], f"node '{NODE_NAME}' parameter 'driver'")
-            self.driver.configure(self, dict(p))
-        except DriverError as exc:
-            raise ValueError(str(exc)) from None
         limits = SafetyLimits(p["max_force"], p["max_slew_rate"], p["watchdog_timeout"])
         self.safety = SafeActuator(
             self.driver, limits, self.get_logger(), safety_zero_applied=p["mode"] == "realtime", dt=self.dt

@@ -167,7 +167,8 @@ def topic_roles(contents: LogContents, overrides: dict[str, str | None]) -> dict
     return roles
 
 
-def _stamp_ns(msg: Any) -> int:
+def stamp_ns(msg: Any) -> int:
+    """The header stamp of a decoded message, in integer ns."""
     return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
 
 
@@ -223,7 +224,7 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
                 f"{contents.path}: {vehicle_topic} message at log time {rec.log_time} ns has "
                 f"{values.size} positions, expected the {N_MEASUREMENTS} values of m[k]"
             )
-        by_stamp.setdefault(_stamp_ns(msg), values)
+        by_stamp.setdefault(stamp_ns(msg), values)
     stamps = np.array(sorted(by_stamp), dtype=np.int64)
     if stamps.size < 2:
         raise LogError(f"{contents.path}: only {stamps.size} sample(s) on {vehicle_topic}")
@@ -233,11 +234,11 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
         raise LogError(f"{contents.path}: {vehicle_topic} stamps are not increasing")
     commands: dict[int, Vector] = {}
     for _, msg in decode_messages(contents, actuator_topic):
-        commands.setdefault(_stamp_ns(msg), np.asarray(msg.effort, dtype=float))
+        commands.setdefault(stamp_ns(msg), np.asarray(msg.effort, dtype=float))
     applied: dict[int, Vector] = {}
     if "suspension" in roles and any(int(s) not in commands for s in stamps):  # decoded only when needed
         for _, msg in decode_messages(contents, roles["suspension"]):
-            applied.setdefault(_stamp_ns(msg), np.asarray(msg.effort, dtype=float))
+            applied.setdefault(stamp_ns(msg), np.asarray(msg.effort, dtype=float))
     forces = np.empty((stamps.size, 2))
     keep = np.ones(stamps.size, dtype=bool)  # a sample whose force was lost is left out like a lost m[k]
     filled = 0

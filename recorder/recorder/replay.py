@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from recorder.analyse import LogContents, LogError, decode_messages, read_log
+from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
 
 USAGE_ERROR = 2
 NS_PER_S = 1_000_000_000
@@ -88,7 +88,7 @@ def recorded_track(path: str | Path, topic: str = DEFAULT_TRACK_TOPIC) -> tuple[
     contents = read_log(path, topics=[topic])
     samples: dict[int, np.ndarray] = {}
     for _, msg in decode_messages(contents, topic):
-        stamp = int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
+        stamp = stamp_ns(msg)
         samples.setdefault(stamp, np.asarray(msg.velocity, dtype=float))
     if not samples:
         raise LogError(f"{contents.path}: no messages on the track topic {topic}")

@@ -15,7 +15,7 @@ import time
 import numpy as np
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import VehicleParams, load_params
-from railmpc_core.track import TRACK_KINDS, Track, make_track
+from railmpc_core.track import TRACK_KINDS, Track, make_track, n_samples
 from railmpc_msgs_py.convert import (
     MessageError,
     Rejections,
@@ -69,7 +69,7 @@ def replayed_track(path: str, vehicle: VehicleParams, duration: float, source: s
         stamps, w = recorded_track(path)
     except (LogError, OSError) as exc:
         raise ConfigError(f"{source}: replay:{path}: {exc}") from None
-    n = int(round(duration / dt))
+    n = n_samples(duration, dt, source)
     expected = np.arange(n, dtype=np.int64) * int(round(dt * 1e9))
     if stamps.size < n or not np.array_equal(stamps[:n], expected):
         have = int(np.searchsorted(stamps, expected[-1], side="right")) if stamps.size else 0
