@@ -20,6 +20,7 @@ def test_realtime_mpc_with_binding_constraints(tmp_path: Path) -> None:
     assert paths.get("sdp", 0) + paths.get("oracle", 0) > 0, f"the constraints never bound: {paths}"
     assert paths.get("fallback", 0) == 0
     assert sum(paths.values()) == c["steps"]
-    # An SDP solve takes tens of ms here: none of them ran inside the loop.
-    assert c["solve_time_max_ms"] < 20.0, c["solve_time_max_ms"]
+    # No SDP runs inside the loop: by construction the loop's gains are the certificate (checked in the loop,
+    # microseconds), a background SDP result ("sdp", from the child process) or the oracle. Wall-clock callback
+    # times are not asserted here (an SDP now takes ~10 ms, within scheduling jitter; latency is bench/'s job).
     assert out["rms"]["force_kN"]["leading"] > 0.1
