@@ -22,7 +22,8 @@ from collections import Counter
 from typing import Any
 
 import numpy as np
-from railmpc_core.controllers.base import LinearController, Vector
+from railmpc_core.arrays import Vector
+from railmpc_core.controllers.base import LinearController
 from railmpc_core.lmi.backends import BACKENDS
 from railmpc_core.measurement import STATE
 from railmpc_core.params import VehicleParams

@@ -28,8 +28,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from railmpc_core.arrays import Vector
 
-from controller_node.drivers.base import ActuatorDriver, Vector
+from controller_node.drivers.base import ActuatorDriver
 
 SAFETY_STAMP = -1  # the stamp passed to write_forces for a safety zero (watchdog, e-stop)
 ZERO = np.zeros(2)

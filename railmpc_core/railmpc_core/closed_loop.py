@@ -14,13 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.measurement import measurement_matrices
 from railmpc_core.vehicle import N_INPUTS, N_STATES, DiscreteModel
-
-Matrix = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -8,11 +8,9 @@ and the track input w[k], both held over the sample: x[k+1] = A x[k] + B1 w[k] +
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Vector
 from railmpc_core.vehicle import N_INPUTS, N_STATES, DiscreteModel
-
-Vector = NDArray[np.float64]
 
 
 class Plant:

@@ -11,12 +11,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy import stats
 
+from railmpc_core.arrays import Vector
 from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS
 
-Vector = NDArray[np.float64]
 GRAVITY = 9.81  # m/s^2, the %g convention of the paper (100 sigma / 9.81)
 DEFAULT_BATCHES = 20
 ACC_KEYS = ("centre", "leading", "trailing")  # order of the accelerations in m[k]

@@ -16,9 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.signal import lfilter
 
+from railmpc_core.arrays import Matrix
 from railmpc_core.closed_loop import close_loop
 from railmpc_core.controllers.base import Controller, LinearController
 from railmpc_core.errors import ConfigError
@@ -28,7 +28,6 @@ from railmpc_core.report import RmsResult, rms_of_run
 from railmpc_core.track import Track
 from railmpc_core.vehicle import N_INPUTS, DiscreteModel
 
-Matrix = NDArray[np.float64]
 ENGINES = ("auto", "step", "batch")
 MAX_MODAL_CONDITION = 1e8
 Progress = Callable[[int, int], None]

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from railmpc_core.arrays import Vector
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import VehicleParams
 
-Vector = NDArray[np.float64]
 TRACK_KINDS = ("random", "gradient", "dip", "crest", "csv:FILE")
 
 # Defaults of the deterministic features (documented in the CLI help).

@@ -24,9 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from railmpc_core.arrays import Matrix
 from railmpc_core.params import VehicleParams
-
-Matrix = NDArray[np.float64]
 
 STATE_NAMES = (
     "body_vertical_velocity",

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from numpy.typing import NDArray
+from railmpc_core.arrays import Vector
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
@@ -36,7 +36,6 @@ from railmpc_msgs_py.contract import (
     VEHICLE_TOPIC,
 )
 
-Vector = NDArray[np.float64]
 NS_PER_S = 1_000_000_000
 
 # The kinds of fault a message can have; diagnostics count rejections under these names.

@@ -34,11 +34,10 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
-from numpy.typing import NDArray
+from railmpc_core.arrays import Vector
 from railmpc_core.measurement import N_MEASUREMENTS
 from railmpc_core.report import DEFAULT_BATCHES, RmsResult, format_table, rms_of_run
 
-Vector = NDArray[np.float64]
 NS_PER_S = 1_000_000_000
 DEFAULT_SKIP = 5.0  # s, as `railmpc simulate`
 USAGE_ERROR = 2

@@ -30,10 +30,9 @@ from importlib.metadata import entry_points
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from railmpc_core.arrays import Vector
 
 ENTRY_POINT_GROUP = "railmpc.actuator_drivers"
-Vector = NDArray[np.float64]
 
 
 class DriverError(RuntimeError):

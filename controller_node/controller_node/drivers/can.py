@@ -16,6 +16,7 @@ import time
 from typing import Any
 
 import can
+from railmpc_core.arrays import Vector
 from railmpc_msgs_py.params import ParamSpec, declare
 
 from controller_node.can_protocol import (
@@ -29,7 +30,7 @@ from controller_node.can_protocol import (
     decode_status,
     encode_command,
 )
-from controller_node.drivers.base import ActuatorDriver, DriverError, DriverStatus, Vector
+from controller_node.drivers.base import ActuatorDriver, DriverError, DriverStatus
 
 PARAMS = (
     ParamSpec("can_interface", "virtual", "python-can interface (socketcan, virtual, pcan, ...)", read_only=True),

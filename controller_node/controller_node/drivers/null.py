@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from railmpc_core.arrays import Vector
 
-from controller_node.drivers.base import ActuatorDriver, DriverStatus, Vector
+from controller_node.drivers.base import ActuatorDriver, DriverStatus
 
 
 class NullDriver(ActuatorDriver):

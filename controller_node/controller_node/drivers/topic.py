@@ -8,9 +8,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from railmpc_core.arrays import Vector
 from railmpc_msgs_py.convert import encode_actuator
 
-from controller_node.drivers.base import ActuatorDriver, DriverError, DriverStatus, Vector
+from controller_node.drivers.base import ActuatorDriver, DriverError, DriverStatus
 from railmpc_msgs_py import contract as c
 
 

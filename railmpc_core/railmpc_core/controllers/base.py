@@ -11,13 +11,10 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.measurement import N_MEASUREMENTS
 from railmpc_core.vehicle import N_INPUTS
-
-Vector = NDArray[np.float64]
-Matrix = NDArray[np.float64]
 
 
 class Controller(Protocol):

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from railmpc_core.controllers.base import LinearController, Matrix, Vector
+from railmpc_core.arrays import Matrix, Vector
+from railmpc_core.controllers.base import LinearController
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.background import BackgroundGain, BackgroundLmiSolver
 from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX, LmiConfig, LmiMpcSolver, LmiResult
@@ -66,15 +67,11 @@ class MpcController:
 
     def step(self, m: Vector) -> Vector:
         x = np.asarray(m, dtype=float)[STATE]
+        result: BackgroundGain | LmiResult
         if self.background is not None:
-            g = self.background.gain(x)
-            self.last_background = g
-            self.path_counts[g.path] += 1
-            self.status_counts[g.status] += 1
-            ub: Vector = g.F @ x
-            return ub
-        result = self.solver.solve(x)
-        self.last_result = result
+            result = self.last_background = self.background.gain(x)
+        else:
+            result = self.last_result = self.solver.solve(x)
         self.path_counts[result.path] += 1
         self.status_counts[result.status] += 1
         u: Vector = result.F @ x

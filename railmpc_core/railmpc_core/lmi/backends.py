@@ -29,13 +29,11 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint
 from railmpc_core.lmi.ipm import LmiBlock, LmiProblem, WarmPoint
 from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
-
-Vector = NDArray[np.float64]
-Matrix = NDArray[np.float64]
 
 BACKENDS = ("ipm",)  # offered: pass the accuracy specification (tests/railmpc_core/lmi/test_solver.py)
 # Selectable for comparison (``railmpc bench lmi``), measured not to meet it on this LMI (docs/lmi.md):

@@ -24,13 +24,10 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.lmi.solver import LmiConfig, LmiMpcSolver
 from railmpc_core.vehicle import DiscreteModel
-
-Matrix = NDArray[np.float64]
-Vector = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -56,14 +56,12 @@ import scipy.linalg
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.ipm import MatrixStructure
 from railmpc_core.lmi.oracle import HinfSolution
 from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
-
-Matrix = NDArray[np.float64]
-Vector = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -50,8 +50,7 @@ import scipy.linalg.lapack
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-Matrix = NDArray[np.float64]
-Vector = NDArray[np.float64]
+from railmpc_core.arrays import Matrix, Vector
 
 
 @dataclass

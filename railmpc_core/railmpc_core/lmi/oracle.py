@@ -18,12 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix
 from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
-
-Matrix = NDArray[np.float64]
 
 
 class InfeasibleGammaError(ValueError):

@@ -26,17 +26,14 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import ALL_BACKENDS, Backend, BackendResult, make_backend
 from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint, default_scaling
 from railmpc_core.lmi.oracle import HinfSolution, InfeasibleGammaError, hinf_oracle, min_feasible_gamma2
 from railmpc_core.lmi.weights import DEFAULT_GAMMA2, DEFAULT_Q1, DEFAULT_Q2, DEFAULT_R1, Weights, performance_output
 from railmpc_core.vehicle import I_DEFL_L, I_DEFL_R, N_INPUTS, N_STATES, DiscreteModel
-
-Matrix = NDArray[np.float64]
-Vector = NDArray[np.float64]
 
 DEFAULT_WBAR = 0.5  # m/s: ~ one standard deviation of one track-velocity sample, sqrt(2 pi^2 Ar V / dt) = 0.52
 # Documented values that make the constraints bind on part of the random-track states (docs/lmi.md):

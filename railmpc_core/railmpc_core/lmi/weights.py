@@ -15,12 +15,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from railmpc_core.arrays import Matrix
 from railmpc_core.errors import ConfigError
 from railmpc_core.vehicle import N_INPUTS, N_STATES, DiscreteModel
-
-Matrix = NDArray[np.float64]
 
 DEFAULT_Q1 = 1.0 / 0.15**2  # (m/s^2)^-2
 DEFAULT_Q2 = 1.0 / 0.02**2  # m^-2, the paper's best row
