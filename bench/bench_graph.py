@@ -6,8 +6,12 @@
 
 Targets (issue 4): lock-step steps per second with the MPC controller >= 1000 (at least real time);
 real time at 1 kHz for 60 s: share of steps whose command came late <= 0.1 %, sensor-to-command
-latency p99 <= 1 ms. Real time runs with SCHED_FIFO priority --priority (0: normal scheduling). Each run
-uses its own ROS domain id and LOCALHOST discovery. The machine's load average is printed with the
+latency p99 <= 1 ms. Real time runs with SCHED_FIFO priority --priority (0: normal scheduling) and the
+PM QoS request --cpu-latency-us (railmpc_msgs_py.runtime.RealtimeTuning). Each run uses its own ROS
+domain id and LOCALHOST discovery. Just before the real-time run, the platform probe of
+bench/bench_platform.py (a bare 1 kHz task per CPU, same requests, no ROS) measures how often this
+machine itself wakes a 1 kHz task too late; the two are printed side by side, since no graph can have
+fewer late commands than the platform has late ticks. The machine's load average is printed with the
 results: the numbers depend on what else runs on it.
 """
 
@@ -21,6 +25,8 @@ import subprocess
 import sys
 from pathlib import Path
 from typing import Any
+
+import bench_platform as platform  # this directory
 
 ROOT = Path(__file__).resolve().parents[1]
 LOCKSTEP_TARGET = 1000.0
@@ -47,13 +53,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controllers", default="passive,skyhook,mpc", help="lock-step controllers")
     parser.add_argument("--realtime-controller", default="mpc", help="controller of the real-time run")
     parser.add_argument("--priority", type=int, default=20, help="real time: SCHED_FIFO priority (0: normal)")
+    parser.add_argument(
+        "--cpu-latency-us", type=int, default=0, help="real time: PM QoS wake-up latency request (-1: none)"
+    )
+    parser.add_argument(
+        "--platform-duration", type=float, default=30.0, help="s of the platform probe before real time (0: none)"
+    )
     parser.add_argument("--domain-id", type=int, default=150, help="first ROS domain id used")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = parser.parse_args(argv)
     if args.quick:
-        args.lockstep_duration, args.repeats, args.realtime_duration = 5.0, 1, 10.0
+        args.lockstep_duration, args.repeats, args.realtime_duration, args.platform_duration = 5.0, 1, 10.0, 10.0
     domain = args.domain_id
-    out: dict[str, Any] = {"load_average_before": os.getloadavg(), "lockstep": {}, "realtime": None}
+    out: dict[str, Any] = {"load_average_before": os.getloadavg(), "lockstep": {}, "platform": None, "realtime": None}
 
     for controller in args.controllers.split(","):
         rates = []
@@ -74,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             "steps_per_s": rates,
             "duration_s": args.lockstep_duration,
         }
+    if args.realtime_duration > 0 and args.platform_duration > 0:
+        out["platform"] = platform.measure(args.platform_duration, args.priority, args.cpu_latency_us)
     if args.realtime_duration > 0:
         r = up(
             "--controller",
@@ -84,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
             str(args.realtime_duration),
             "--realtime-priority",
             str(args.priority),
+            "--cpu-latency-us",
+            str(args.cpu_latency_us),
             domain=domain,
         )
         sim = r["sim"]
@@ -91,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
             "controller": args.realtime_controller,
             "duration_s": args.realtime_duration,
             "priority": args.priority,
+            "cpu_latency_us": args.cpu_latency_us,
+            "cpu_latency_us_held": sim.get("cpu_latency_us_held"),
+            "sched_fifo": sim.get("sched_fifo"),
             "steps": r["steps"],
             "steps_per_s": r["steps_per_s"],
             "late_commands": sim["late_commands"],
@@ -112,11 +131,14 @@ def main(argv: list[str] | None = None) -> int:
     for controller, v in out["lockstep"].items():
         runs = ", ".join(f"{x:.0f}" for x in v["steps_per_s"])
         print(f"  {controller:8s} {v['steps_per_s_median']:7.0f}   runs: {runs}")
+    if out["platform"] is not None:
+        print(platform.describe(out["platform"]))
     rt = out["realtime"]
     if rt is not None:
         lat = rt["latency_ms"] or {}
         print(
-            f"real time {rt['duration_s']:g} s, {rt['controller']}, SCHED_FIFO {rt['priority']}: "
+            f"real time {rt['duration_s']:g} s, {rt['controller']}, SCHED_FIFO {rt['priority']} "
+            f"(held: {rt['sched_fifo']}), cpu_latency_us {rt['cpu_latency_us']} (held: {rt['cpu_latency_us_held']}): "
             f"{rt['steps']} steps at {rt['steps_per_s']:.1f}/s, late {rt['late_commands']} "
             f"({100 * rt['late_share']:.3f} %, target <= 0.1 %), latency p50 {lat.get('p50', float('nan')):.3f} ms, "
             f"p99 {lat.get('p99', float('nan')):.3f} ms (target <= 1 ms), max {lat.get('max', float('nan')):.3f} ms"

@@ -30,7 +30,17 @@ from railmpc_msgs_py.convert import (
     encode_diagnostics,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import HotLoop, quiet_gc, run_node, set_realtime_priority, spin_in_thread, stop_thread
+from railmpc_msgs_py.runtime import (
+    AFFINITY_PARAM,
+    CPU_LATENCY_PARAM,
+    PRIORITY_PARAM,
+    HotLoop,
+    RealtimeTuning,
+    quiet_gc,
+    run_node,
+    spin_in_thread,
+    stop_thread,
+)
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.utilities import ok as ros_ok
@@ -69,7 +79,9 @@ PARAMS: tuple[ParamSpec, ...] = (
         low=0.001,
         high=1.0,
     ),
-    ParamSpec("realtime_priority", 0, "SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99),
+    PRIORITY_PARAM,
+    CPU_LATENCY_PARAM,
+    AFFINITY_PARAM,
     ParamSpec(
         "debug_stall_at_step", -1, "testing: hang the control loop at this step (-1: never)", True, -1, 2**31 - 1
     ),
@@ -123,8 +135,11 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.safety.start()
-        if p["realtime_priority"] > 0:
-            set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
+        self.realtime = p["mode"] == "realtime"
+        self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.realtime, self.get_logger())
+        self.tuning.apply()
+        if self.realtime:
+            quiet_gc()  # here, not at the first sample: a full collection takes ~15 ms
         self.get_logger().info(f"controller '{self.controller.name}', driver '{p['driver']}', mode {p['mode']}")
 
     def on_param(self, name: str, value: Any) -> None:
@@ -150,10 +165,8 @@ class ControllerNode(Node):
             while ros_ok():
                 time.sleep(0.05)
             return
-        if self.steps == 0 and self.p["mode"] == "realtime":
-            quiet_gc()
-            if self.p["realtime_priority"] > 0:  # again: DDS may have started threads since
-                set_realtime_priority(int(self.p["realtime_priority"]), self.get_logger())
+        if self.steps == 0 and self.realtime:
+            self.tuning.apply()  # again: DDS may have started threads since (a few 10 us)
             t0 = time.perf_counter()
         u = self.controller.step(meas.values)
         self.safety.command(meas.stamp_ns, u)
@@ -209,6 +222,7 @@ class ControllerNode(Node):
             **{f"driver_{k}": v for k, v in status.values.items()},
             "driver_fault": status.fault,
         }
+        values.update(self.tuning.values())
         values.update(self.rejections.as_values())
         level = "error" if status.fault or self.safety.latched else ("warn" if self.rejections.total else "ok")
         message = status.message or ("estop latched" if self.safety.latched else self.path())
@@ -225,6 +239,7 @@ class ControllerNode(Node):
 
     def close(self) -> None:
         self.hot.destroy()
+        self.tuning.release()
         self.safety.stop()
         close = getattr(self.controller, "close", None)
         if callable(close):

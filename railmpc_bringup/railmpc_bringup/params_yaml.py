@@ -5,7 +5,6 @@ python -m railmpc_bringup.params_yaml [OUT]      # default: this tree's ros2_ws/
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -55,8 +54,12 @@ def render() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    out = Path(args[0]) if args else Path(__file__).resolve().parents[2] / "ros2_ws" / "params" / "railmpc.yaml"
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m railmpc_bringup.params_yaml", description=__doc__.splitlines()[0])
+    default = Path(__file__).resolve().parents[2] / "ros2_ws" / "params" / "railmpc.yaml"
+    parser.add_argument("out", nargs="?", type=Path, default=default, help="where to write (default: %(default)s)")
+    out: Path = parser.parse_args(argv).out
     out.write_text(render())
     print(out)
     return 0

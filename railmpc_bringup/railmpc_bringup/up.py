@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from railmpc_bringup.params_yaml import node_specs
+
 NODES = (("controller_node", "controller"), ("track_node", "track"), ("sim_node", "sim"))
 CONTROLLERS = ("passive", "skyhook", "mpc")
 MODES = ("lockstep", "realtime")
@@ -81,15 +83,19 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
     if args.record:  # step 0 waits until the recorder is matched (vehicle: controller + recorder)
         per_node["sim"].update(min_vehicle_subscribers=2, min_suspension_subscribers=1)
         per_node["track"]["min_track_subscribers"] = 2
+    for name in ("sim", "controller"):
+        per_node[name]["cpu_latency_us"] = args.cpu_latency_us
     if args.mode == "realtime":
         for name in ("sim", "controller", "track"):
             per_node[name]["realtime_priority"] = args.realtime_priority
     values = {**common, **per_node[node]}
+    specs = {s.name: s for s in dict(node_specs())[node]}
     for item in args.param or []:
         target, _, assignment = item.partition(":")
         if target == node:
             key, _, text = assignment.partition("=")
-            values[key] = _yaml_scalar(text)
+            spec = specs.get(key)  # a text parameter stays text (cpu_affinity=1 is the CPU list "1")
+            values[key] = text if spec is not None and isinstance(spec.default, str) else _yaml_scalar(text)
     if node == "track":
         values.pop("mode", None)
     out = ["--ros-args", "--params-file", str(ros_params)]
@@ -350,10 +356,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--realtime-priority",
-        type=int,
+        type=_int_in(0, 99),
         default=0,
         metavar="P",
         help="realtime mode: SCHED_FIFO priority 1-99 of the node processes (default: 0, normal scheduling)",
+    )
+    parser.add_argument(
+        "--cpu-latency-us",
+        type=_int_in(-1, 1_000_000),
+        default=0,
+        metavar="US",
+        help="CPU wake-up latency the sim and the controller request from the kernel while they run (PM QoS, "
+        "needs root; -1: leave the idle policy alone) (default: %(default)s)",
     )
     parser.add_argument(
         "--param",
@@ -372,6 +386,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--log-level", default="warn", choices=("debug", "info", "warn", "error"), help="node log level"
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _int_in(low: int, high: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"'{text}' is outside [{low}, {high}]")
+        return value
+
+    return parse
 
 
 def _positive(text: str) -> float:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -68,7 +69,10 @@ def declare(
     by_name = {s.name: s for s in specs}
     values: dict[str, Any] = {}
     for s in specs:
-        p = node.declare_parameter(s.name, s.default, s.descriptor())
+        try:
+            p = node.declare_parameter(s.name, s.default, s.descriptor())
+        except InvalidParameterTypeException as exc:  # e.g. -p cpu_affinity:=1 for a text parameter
+            raise ValueError(f"node '{node.get_name()}': {exc}") from None
         reason = s.check(p.value, f"node '{node.get_name()}'")
         if reason is not None:
             raise ValueError(reason)

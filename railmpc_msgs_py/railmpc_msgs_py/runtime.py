@@ -14,7 +14,7 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import rclpy
@@ -27,6 +27,7 @@ from rclpy.utilities import ok as ros_ok
 
 from railmpc_msgs_py.contract import START_SETTLE
 from railmpc_msgs_py.convert import MessageError
+from railmpc_msgs_py.params import ParamSpec
 
 CONFIG_EXIT = 2
 _stop = threading.Event()
@@ -49,16 +50,150 @@ def quiet_gc() -> None:
     gc.freeze()
 
 
+def parse_cpu_list(text: str, source: str) -> frozenset[int]:
+    """A CPU list as taskset -c takes it ("1", "0,2-3"); empty text is the empty set (no restriction)."""
+    cpus: set[int] = set()
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        low, sep, high = part.partition("-")
+        try:
+            first, last = int(low), int(high if sep else low)
+        except ValueError:
+            raise ValueError(f"{source} = '{text}': '{part}' is not a CPU number or range") from None
+        if first < 0 or last < first:
+            raise ValueError(f"{source} = '{text}': '{part}' is not a valid CPU range")
+        cpus.update(range(first, last + 1))
+    available = os.sched_getaffinity(0)
+    if cpus and not cpus <= available:
+        missing = sorted(cpus - available)
+        raise ValueError(f"{source} = '{text}': CPU(s) {missing} not available here (have {sorted(available)})")
+    return frozenset(cpus)
+
+
+_NORMAL_THREADS: set[int] = set()  # native ids of threads that keep normal scheduling (the executor's)
+
+
+def _each_thread(action: Callable[[int], None], skip_normal: bool = False) -> None:
+    for tid in os.listdir("/proc/self/task"):
+        if skip_normal and int(tid) in _NORMAL_THREADS:
+            continue
+        try:
+            action(int(tid))
+        except ProcessLookupError:  # the thread ended meanwhile
+            pass
+
+
 def set_realtime_priority(priority: int, logger: Any = None) -> bool:
-    """SCHED_FIFO at `priority` for every thread of this process (the DDS threads too); False if refused."""
+    """SCHED_FIFO at `priority` for every thread of this process (the DDS threads too) but the executor's
+    (`spin_in_thread`: parameters, timers, /diagnostics), which stays on normal scheduling so that it only
+    runs when the real-time threads leave a CPU free; False if refused."""
     try:
-        for tid in os.listdir("/proc/self/task"):
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+        fifo = os.sched_param(priority)
+        _each_thread(lambda tid: os.sched_setscheduler(tid, os.SCHED_FIFO, fifo), skip_normal=True)
     except (OSError, AttributeError) as exc:
         if logger is not None:
             logger.warning(f"realtime_priority {priority}: not allowed here ({exc}); normal scheduling")
         return False
     return True
+
+
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+PRIORITY_PARAM = ParamSpec(
+    "realtime_priority", 0, "realtime: SCHED_FIFO priority of every thread of the process (0: normal)", True, 0, 99
+)
+CPU_LATENCY_PARAM = ParamSpec(
+    "cpu_latency_us",
+    0,
+    "CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us "
+    "(-1: leave the idle policy alone)",
+    True,
+    -1,
+    1_000_000,
+)
+AFFINITY_PARAM = ParamSpec(
+    "cpu_affinity", "", "the CPUs every thread of the process may run on, as taskset -c lists them "
+    "(e.g. 1 or 0,2-3; empty: all)", True
+)
+GIL_SWITCH_INTERVAL = 0.0002  # s; a thread waiting for the GIL gets it after this (Python's default: 5 ms)
+
+
+class RealtimeTuning:
+    """What a real-time node process asks of the operating system, and whether it got it.
+
+    - ``priority`` > 0: SCHED_FIFO for every thread of the process (`set_realtime_priority`), applied again
+      by `apply()` because DDS starts threads of its own after the node is built;
+    - ``cpu_latency_us`` >= 0: a PM QoS request on /dev/cpu_dma_latency, held (file open) until `release()`
+      or the process ends, as cyclictest does. On a virtual machine an idle vCPU halts, and waking it for an
+      arriving sample costs hundreds of microseconds; with the request at 0 the idle CPUs poll instead
+      (measured here: a bare rclpy round trip p50 0.72 -> 0.19 ms, p99 1.6 -> 0.5 ms). The cost: idle
+      CPUs stay busy (power) while the node runs. Needs root (or write access to the device);
+    - ``cpus`` (non-empty): every thread of the process restricted to these CPUs (as ``taskset``);
+    - always: the GIL switch interval at GIL_SWITCH_INTERVAL, so the 1 kHz thread is not held off for 5 ms
+      by another thread of the process (the executor publishing /diagnostics).
+
+    A request the system refuses is logged once and the node runs on; `values()` reports what holds."""
+
+    def __init__(
+        self,
+        priority: int,
+        cpu_latency_us: int,
+        cpus: frozenset[int] = frozenset(),
+        logger: Any = None,
+        refusal_is_warning: bool = True,
+    ) -> None:
+        self.priority, self.cpu_latency_us, self.cpus, self.logger = int(priority), int(cpu_latency_us), cpus, logger
+        self.refusal_is_warning = refusal_is_warning
+        self.fifo = False
+        self._fifo_tried = False
+        self._latency_fd: int | None = None
+        self._latency_refused = False
+
+    @classmethod
+    def for_node(cls, params: Mapping[str, Any], node: str, realtime: bool, logger: Any) -> RealtimeTuning:
+        """From a node's PRIORITY_PARAM, CPU_LATENCY_PARAM and AFFINITY_PARAM values. SCHED_FIFO in real time
+        only (a lock-step node runs flat out: under FIFO it would starve the machine); the wake-up latency and
+        the affinity in both modes (lock-step runs about twice as fast with the latency request held)."""
+        cpus = parse_cpu_list(params["cpu_affinity"], f"node '{node}' parameter 'cpu_affinity'")
+        priority = params["realtime_priority"] if realtime else 0
+        return cls(priority, params["cpu_latency_us"], cpus, logger, refusal_is_warning=realtime)
+
+    def apply(self) -> None:
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL)
+        if self.cpus:
+            _each_thread(lambda tid: os.sched_setaffinity(tid, self.cpus))
+        if self.priority > 0 and (self.fifo or not self._fifo_tried):  # refused once: refused
+            self.fifo = set_realtime_priority(self.priority, None if self._fifo_tried else self.logger)
+            self._fifo_tried = True
+        if self.cpu_latency_us >= 0 and self._latency_fd is None and not self._latency_refused:
+            try:
+                fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+                try:
+                    os.write(fd, self.cpu_latency_us.to_bytes(4, sys.byteorder, signed=True))
+                except OSError:
+                    os.close(fd)
+                    raise
+                self._latency_fd = fd
+            except OSError as exc:
+                self._latency_refused = True
+                if self.logger is not None:
+                    log = self.logger.warning if self.refusal_is_warning else self.logger.info
+                    log(
+                        f"cpu_latency_us {self.cpu_latency_us}: cannot hold {CPU_LATENCY_DEVICE} ({exc}); "
+                        "idle CPUs may be slow to wake"
+                    )
+
+    def release(self) -> None:
+        if self._latency_fd is not None:
+            os.close(self._latency_fd)
+            self._latency_fd = None
+
+    def values(self) -> dict[str, object]:
+        """For /diagnostics and run summaries: what the process holds now."""
+        held = self._latency_fd is not None
+        return {
+            "sched_fifo": self.fifo,
+            "cpu_latency_us_held": self.cpu_latency_us if held else -1,
+            "cpus": ",".join(map(str, sorted(self.cpus or os.sched_getaffinity(0)))),
+        }
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
@@ -112,6 +247,11 @@ def spin_in_thread(executor: Executor, name: str = "railmpc-executor") -> thread
     """Spin `executor` (parameters, services, timers, slow topics) in a daemon thread until stop."""
 
     def spin() -> None:
+        _NORMAL_THREADS.add(threading.get_native_id())
+        try:  # a thread inherits its creator's policy: the node may already be SCHED_FIFO
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
         try:
             while ros_ok() and not _stop.is_set():
                 executor.spin_once(timeout_sec=0.1)

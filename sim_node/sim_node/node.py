@@ -16,10 +16,13 @@ Modes (parameter ``mode``):
   holds (late when that command does not answer m[k-1]), zero force when the newest command is older
   than ``command_timeout`` (the actuator-side watchdog: a dead controller cannot leave a force applied),
   then publishes m[k]. Sensor-to-command latency is measured per step (receive time of the first command
-  stamped t_k minus the publish time of m[k], both on this process's monotonic clock).
+  stamped t_k minus the publish time of m[k], both on this process's monotonic clock). The process asks
+  the operating system for what a 1 kHz loop needs (railmpc_msgs_py.runtime.RealtimeTuning: SCHED_FIFO,
+  the PM QoS CPU wake-up latency, CPU affinity; parameters realtime_priority, cpu_latency_us, cpu_affinity).
 
 At the end of the run (``duration``) the sim writes, when ``output_dir`` is set, ``sim_run.npz``
-(measurements m[k] (n, 15), forces u[k] applied (n, 2), inputs w[k] used (n, 2), latency_s (n,)) and
+(measurements m[k] (n, 15), forces u[k] applied (n, 2), inputs w[k] used (n, 2), latency_s (n,),
+publish_time_s (n,): when m[k] went out, monotonic s from m[0]) and
 ``sim_summary.json`` (steps, steps_per_s, late_commands, ... see `SimNode.summary`), which is how
 `railmpc up` obtains its results, and exits if ``exit_when_done``.
 """
@@ -56,12 +59,15 @@ from railmpc_msgs_py.convert import (
 )
 from railmpc_msgs_py.params import ParamSpec, declare
 from railmpc_msgs_py.runtime import (
+    AFFINITY_PARAM,
+    CPU_LATENCY_PARAM,
+    PRIORITY_PARAM,
     HotLoop,
+    RealtimeTuning,
     SubscriberGate,
     quiet_gc,
     request_stop,
     run_node,
-    set_realtime_priority,
     spin_in_thread,
     stop_requested,
     stop_thread,
@@ -92,9 +98,9 @@ PARAMS = (
         high=3600.0,
     ),
     ParamSpec("start_timeout", 30.0, "realtime: wait this long for the graph to connect, s", True, 1.0, 600.0),
-    ParamSpec(
-        "realtime_priority", 0, "realtime: SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99
-    ),
+    PRIORITY_PARAM,
+    CPU_LATENCY_PARAM,
+    AFFINITY_PARAM,
     ParamSpec("publish_suspension", True, "publish /railmpc/vehicle/suspension every step", read_only=True),
     ParamSpec("output_dir", "", "write sim_run.npz and sim_summary.json here at the end (empty: none)", True),
     ParamSpec("exit_when_done", True, "exit after the last step", read_only=True),
@@ -170,6 +176,7 @@ class SimNode(Node):
         self.newest: tuple[int, np.ndarray, float] | None = None  # realtime: (stamp, forces, receive time)
         self.lock = threading.RLock()  # the hot loop / 1 kHz thread and the executor thread (timers)
         self.rejections = Rejections(self.get_logger())
+        self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         self.cmd_guard = StampGuard(c.ACTUATOR_TOPIC)
 
         pub_events = c.hot_publisher_events()
@@ -195,14 +202,11 @@ class SimNode(Node):
         )
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode}: {self.n} steps of {self.dt:g} s")
+        self.tuning.apply()
         if self.mode == "lockstep":
             self.create_timer(c.RESEND_PERIOD / 2, self.on_lockstep_timer)
             if self.start_gate.ready():  # else the timer publishes step 0 once they are
                 self.publish_step()
-        else:
-            sys.setswitchinterval(0.0002)  # the 1 kHz thread gets the GIL back promptly from the executor's
-            if p["realtime_priority"] > 0:
-                set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
 
     # ---- parameters --------------------------------------------------------------------------
     def on_param(self, name: str, value: Any) -> None:
@@ -348,6 +352,7 @@ class SimNode(Node):
 
     def close(self) -> None:
         self.hot.destroy()
+        self.tuning.release()
 
     def wait(self, seconds: float) -> None:
         """Wait `seconds`, taking the hot loop's messages (commands, track samples) as they come."""
@@ -378,8 +383,7 @@ class SimNode(Node):
             )
             if connected and 0 in self.track_buf:
                 self.wait(0.5)  # let the reverse direction of discovery settle
-                if self.p["realtime_priority"] > 0:  # again: DDS may have started threads since
-                    set_realtime_priority(int(self.p["realtime_priority"]), self.get_logger())
+                self.tuning.apply()  # again: DDS may have started threads since
                 return True
             self.pub_step.publish(encode_step(0, self.mode))
             self.wait(0.05)
@@ -436,6 +440,7 @@ class SimNode(Node):
             **self.counters,
             "rejections": self.rejections.as_values(),
         }
+        out.update(self.tuning.values())
         if self.mode == "realtime":
             out["late_share"] = self.counters["late_commands"] / max(steps, 1)
             out["latency_ms"] = (
@@ -461,6 +466,7 @@ class SimNode(Node):
                 forces=self.u_rec[:n],
                 inputs=self.w_rec[:n],
                 latency_s=self.latency[:n],
+                publish_time_s=self.pub_time[:n] - self.pub_time[0],
                 dt=self.dt,
             )
             tmp = path / "sim_summary.json.tmp"
@@ -481,6 +487,7 @@ class SimNode(Node):
         if not ros_ok():
             return  # stopping: the context is gone
         values: dict[str, object] = {"step": self.k, "steps": self.n, "finished": self.finished, **self.counters}
+        values.update(self.tuning.values())
         values.update(self.rejections.as_values())
         level = "warn" if self.rejections.total or self.counters["command_timeouts"] else "ok"
         self.pub_diag.publish(encode_diagnostics(time.time_ns(), NODE_NAME, level, self.mode, values))

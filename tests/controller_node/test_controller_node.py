@@ -154,3 +154,7 @@ def test_bad_start_parameter_is_refused_with_exit_status_2(tmp_path: Path) -> No
         graph.start("track", track="wobbly")
         assert graph.wait("track", 30.0) == 2
         assert "unknown track 'wobbly'" in graph.log("track")
+        graph.start("sim", cpu_affinity=1)  # an integer for the text parameter (the CPU list "1")
+        assert graph.wait("sim", 30.0) == 2
+        assert "parameter 'cpu_affinity'" in graph.log("sim") and "expecting type 'STRING'" in graph.log("sim")
+        assert "Traceback" not in graph.log("sim"), "one line, not a stack trace"

@@ -21,7 +21,7 @@ from railmpc_msgs_py.convert import (
 from railmpc_msgs_py import contract as c
 from tests.railmpc_bringup.graph import Graph, Probe, core_run, load_sim_run, next_domain, wait_for
 
-DURATION, SEED = 5.0, 11
+DURATION, SEED = 15.0, 11  # long enough to inject during the run (lock-step runs 1000-2700 steps/s)
 
 
 def bad_joint_states(good: c.JointState, field: str) -> dict[str, c.JointState]:
@@ -67,7 +67,10 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
         pubs = {topic: Paced(pub) for topic, pub in raw.items()}
         graph.start("controller", controller="skyhook", diagnostics_period=0.2)
         graph.start("track", duration=DURATION, seed=SEED, diagnostics_period=0.2)
-        graph.start("sim", duration=DURATION, output_dir=str(tmp_path), diagnostics_period=0.2)
+        # step 0 waits for this probe's reader too (controller + probe), so discovery does not eat into the run
+        graph.start(
+            "sim", duration=DURATION, output_dir=str(tmp_path), diagnostics_period=0.2, min_vehicle_subscribers=2
+        )
         # every injecting publisher matched to its node (the vehicle one also to this probe's own reader)
         wanted = {c.VEHICLE_TOPIC: 2, c.ACTUATOR_TOPIC: 1, c.TRACK_TOPIC: 1, c.STEP_TOPIC: 1}
         wait_for(lambda: all(raw[t].get_subscription_count() >= n for t, n in wanted.items()), 30.0, "discovery")

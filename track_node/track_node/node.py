@@ -26,7 +26,7 @@ from railmpc_msgs_py.convert import (
     encode_track,
 )
 from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import SubscriberGate, run_node, set_realtime_priority
+from railmpc_msgs_py.runtime import PRIORITY_PARAM, SubscriberGate, run_node, set_realtime_priority
 from rclpy.node import Node
 
 from railmpc_msgs_py import contract as c
@@ -40,7 +40,7 @@ PARAMS = (
     ParamSpec(
         "lookahead", c.LOOKAHEAD, "samples published ahead of the sim's step", read_only=True, low=1, high=c.LOOKAHEAD
     ),
-    ParamSpec("realtime_priority", 0, "SCHED_FIFO priority of the process (0: normal scheduling)", True, 0, 99),
+    PRIORITY_PARAM,
     ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
     ParamSpec(
         "min_track_subscribers",
