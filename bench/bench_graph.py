@@ -113,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
             "steps": r["steps"],
             "steps_per_s": r["steps_per_s"],
             "late_commands": sim["late_commands"],
+            "late_commands_sim_behind": sim["late_commands_sim_behind"],
             "late_share": sim["late_share"],
             "latency_ms": sim["latency_ms"],
             "late_track": sim["late_track"],
@@ -144,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
             f"p99 {lat.get('p99', float('nan')):.3f} ms (target <= 1 ms), max {lat.get('max', float('nan')):.3f} ms"
         )
         print(
-            f"  late track samples {rt['late_track']}, sim overruns {rt['sim_overruns']}, "
+            f"  of the late commands, {rt['late_commands_sim_behind']} answer a measurement the sim itself sent "
+            f"late; late track samples {rt['late_track']}, sim overruns {rt['sim_overruns']}, "
             f"controller paths {rt['controller_paths']}"
         )
     return 0

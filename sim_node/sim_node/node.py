@@ -15,8 +15,11 @@ Modes (parameter ``mode``):
   the moment they arrive, on the same thread). At tick k it applies the newest command it
   holds (late when that command does not answer m[k-1]), zero force when the newest command is older
   than ``command_timeout`` (the actuator-side watchdog: a dead controller cannot leave a force applied),
-  then publishes m[k]. Sensor-to-command latency is measured per step (receive time of the first command
-  stamped t_k minus the publish time of m[k], both on this process's monotonic clock). The process asks
+  then publishes m[k]. A late command whose measurement m[k-1] the sim itself published more than a
+  quarter period behind its deadline (the sim was stalled, and its catch-up left the controller less than
+  a period) is also counted in ``late_commands_sim_behind``. Sensor-to-command latency is measured per
+  step (receive time of the first command stamped t_k minus the publish time of m[k], both on this
+  process's monotonic clock). The process asks
   the operating system for what a 1 kHz loop needs (railmpc_msgs_py.runtime.RealtimeTuning: SCHED_FIFO,
   the PM QoS CPU wake-up latency, CPU affinity; parameters realtime_priority, cpu_latency_us, cpu_affinity).
 
@@ -123,6 +126,7 @@ PARAMS = (
     ),
 )
 ZERO = np.zeros(N_INPUTS)
+SIM_BEHIND = 0.25  # realtime: m[k] published later than this many periods after its deadline: the sim ran behind
 
 
 class SimNode(Node):
@@ -153,6 +157,7 @@ class SimNode(Node):
         self.counters = dict.fromkeys(
             (
                 "late_commands",
+                "late_commands_sim_behind",
                 "command_timeouts",
                 "superseded_commands",
                 "safety_zeros",
@@ -409,15 +414,18 @@ class SimNode(Node):
                 newest = self.newest
                 w = self.track_buf.pop(k - 1, None)
             j = k - 1  # the sample being completed: apply the command answering m[k-1]
+            late = True
             if newest is None or now - newest[2] > self.command_timeout:
                 u = ZERO
                 if newest is not None:
                     self.counters["command_timeouts"] += 1
-                self.counters["late_commands"] += 1
             else:
                 u = newest[1]
-                if newest[0] < j:
-                    self.counters["late_commands"] += 1
+                late = newest[0] < j
+            if late:
+                self.counters["late_commands"] += 1
+                if self.pub_time[j] - (t0 + j * dt) > SIM_BEHIND * dt:  # m[k-1] itself went out late
+                    self.counters["late_commands_sim_behind"] += 1
             if w is None:
                 self.counters["late_track"] += 1
                 w = w_hold

@@ -23,6 +23,8 @@ def test_realtime_run(tmp_path: Path) -> None:
     assert 900 < out["steps_per_s"] < 1100, "the real-time sim runs at 1 kHz"
     # Timing targets are the benchmark's business (bench/bench_graph.py); here: the loop works and measures.
     assert 0.0 <= sim["late_share"] < 1.0 and sim["late_commands"] == round(sim["late_share"] * 2000)
+    assert 0 <= sim["late_commands_sim_behind"] <= sim["late_commands"]
+    assert sim["cpu_latency_us_held"] in (0, -1) and sim["cpus"], "what the OS granted is reported"
     assert 0.0 < sim["latency_ms"]["p50"] < 2.0
     assert out["rms"]["force_kN"]["leading"] > 0.5, "the skyhook forces were applied"
     assert out["diagnostics"]["controller"]["rejected_total"] == 0
