@@ -218,8 +218,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         if callable(run):
             run(executor)
         else:
-            while ros_ok() and not _stop.is_set():
-                executor.spin_once(timeout_sec=0.1)
+            spin_until_stopped(executor.spin_once)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
@@ -243,6 +242,21 @@ def stop_thread(executor: Executor, thread: threading.Thread) -> None:
     thread.join(2.0)
 
 
+def spin_until_stopped(spin_once: Callable[[float], object]) -> None:
+    """Call `spin_once(0.1 s)` (an executor's, or a HotLoop's) until SIGINT/SIGTERM or `request_stop()`.
+    A signal shuts the context down under a spinning executor (rcl then fails to build or wait on its wait
+    set): that is the stop, not a fault."""
+    while ros_ok() and not _stop.is_set():
+        try:
+            spin_once(0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception:
+            if ros_ok() and not _stop.is_set():
+                raise
+            return
+
+
 def spin_in_thread(executor: Executor, name: str = "railmpc-executor") -> threading.Thread:
     """Spin `executor` (parameters, services, timers, slow topics) in a daemon thread until stop."""
 
@@ -253,8 +267,7 @@ def spin_in_thread(executor: Executor, name: str = "railmpc-executor") -> thread
         except OSError:
             pass
         try:
-            while ros_ok() and not _stop.is_set():
-                executor.spin_once(timeout_sec=0.1)
+            spin_until_stopped(executor.spin_once)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
 
@@ -314,13 +327,7 @@ class HotLoop:
 
     def spin(self) -> None:
         """Until SIGINT/SIGTERM or `request_stop()`."""
-        while ros_ok() and not _stop.is_set():
-            try:
-                self.spin_once(0.1)
-            except Exception:
-                if ros_ok() and not _stop.is_set():
-                    raise
-                return  # the context went down while waiting (SIGINT/SIGTERM)
+        spin_until_stopped(self.spin_once)
 
     def destroy(self) -> None:
         self.guard.destroy()

@@ -174,6 +174,7 @@ class SimNode(Node):
         self.t_first: float | None = None  # monotonic time the first step completed
         self.t_last: float | None = None
         self.t_published = time.monotonic()
+        self.published_k = -1  # the newest step whose m[k] went out
         self.t_waiting = time.monotonic()
 
         self.track_buf: dict[int, np.ndarray] = {}
@@ -292,6 +293,7 @@ class SimNode(Node):
             x = m[:10]
             self.pub_susp.publish(encode_suspension(stamp, m[DEFLECTIONS], self.rate_x @ x, self.plant.u_prev))
         self.t_published = self.pub_time[k]
+        self.published_k = k
 
     def apply(self, u: np.ndarray, w: np.ndarray) -> None:
         k = self.k
@@ -327,7 +329,9 @@ class SimNode(Node):
             self.cmd_for_k = ZERO.copy()
             self.advance_lockstep()
             return
-        if now - self.t_published > c.RESEND_PERIOD:
+        if self.published_k < self.k:  # m[0] held by the start gate until now: its first publication
+            self.publish_step()
+        elif now - self.t_published > c.RESEND_PERIOD:
             self.counters["resends"] += 1
             self.publish_step(resend=True)
         if now - self.t_waiting > 2.0 and self.warned_at != self.k:

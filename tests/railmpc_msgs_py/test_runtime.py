@@ -148,3 +148,32 @@ def test_affinity_applies_to_every_thread_of_the_process() -> None:
         done.set()
         t.join()
         os.sched_setaffinity(0, everything)
+
+
+def test_a_signal_that_shuts_the_context_down_mid_spin_is_a_stop_not_a_fault() -> None:
+    """SIGINT shuts rcl down under a spinning executor, which then fails to build its wait set (RCLError):
+    the node must exit 0, as on any clean stop. A failure while the context is up still propagates."""
+    import rclpy
+    from railmpc_msgs_py.runtime import spin_until_stopped
+
+    rclpy.init()
+    calls = []
+
+    def spin_once_during_shutdown(timeout: float) -> None:
+        calls.append(timeout)
+        rclpy.shutdown()  # what rclpy's signal handler does
+        raise RuntimeError("failed to initialize wait set: the given context is not valid")
+
+    spin_until_stopped(spin_once_during_shutdown)  # returns, does not raise
+    assert calls == [0.1]
+
+    rclpy.init()
+    try:
+
+        def spin_once_failing(timeout: float) -> None:
+            raise RuntimeError("a real fault")
+
+        with pytest.raises(RuntimeError, match="a real fault"):
+            spin_until_stopped(spin_once_failing)
+    finally:
+        rclpy.shutdown()
