@@ -76,17 +76,30 @@ def test_estop_latches_until_reset() -> None:
     assert safe.command(2 * MS, [500.0, 500.0]).tolist() == [500.0, 500.0]
 
 
+class TimedDriver(NullDriver):
+    """The null driver, noting when each write reached it (monotonic s)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.times: list[float] = []
+
+    def write_forces(self, stamp_ns: int, forces: np.ndarray) -> None:
+        self.times.append(time.monotonic())
+        super().write_forces(stamp_ns, forces)
+
+
 def test_watchdog_zeroes_once_within_its_timeout() -> None:
-    safe, driver = make(watchdog_timeout=0.01)
+    driver = TimedDriver()
+    safe = SafeActuator(driver, SafetyLimits(max_force=1000.0, max_slew_rate=1e6, watchdog_timeout=0.01))
     safe.start()
     try:
         safe.command(0, [300.0, 300.0])
         t0 = time.monotonic()
         while safe.counters["watchdog_trips"] == 0 and time.monotonic() - t0 < 1.0:
             time.sleep(0.0005)
-        elapsed = time.monotonic() - t0
         assert driver.last is not None and driver.last[0] == SAFETY_STAMP and not driver.last[1].any()
-        assert 0.009 <= elapsed <= 0.015, f"tripped after {1e3 * elapsed:.1f} ms"
+        elapsed = driver.times[-1] - driver.times[-2]  # the command's write to the watchdog's zero
+        assert 0.0099 <= elapsed <= 0.015, f"tripped {1e3 * elapsed:.1f} ms after the last command"
         time.sleep(0.05)
         assert safe.counters["watchdog_trips"] == 1, "one zero per stall"
         safe.command(1 * MS, [300.0, 300.0])  # the loop is back
