@@ -9,6 +9,7 @@ be injected (`inject_fault`): FAULT bit, zero force, until cleared. `history` ke
 trailing) of every change of the applied force, for tests.
 
     can_actuator_sim --interface socketcan --channel vcan0      # a stand-alone actuator on a real bus
+    can_actuator_sim --interface serial --channel /dev/ttyUSB0 --print-changes   # python-can's serial link
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from __future__ import annotations
 import argparse
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import can
@@ -31,6 +34,22 @@ from controller_node.can_protocol import (
 )
 
 
+@dataclass(frozen=True)
+class ForceChange:
+    """A change of the applied force: when (monotonic s), the new set-points (N), why ("command",
+    "timeout", "estop", "fault", "disabled", "bad_frame"), and when the newest command frame came."""
+
+    time: float
+    leading: float
+    trailing: float
+    cause: str
+    last_command: float | None
+
+    def line(self) -> str:
+        last = "-" if self.last_command is None else f"{self.last_command:.6f}"
+        return f"applied {self.time:.6f} {self.leading:g} {self.trailing:g} {self.cause} {last}"
+
+
 class CanActuatorSim:
     def __init__(
         self,
@@ -39,8 +58,11 @@ class CanActuatorSim:
         command_timeout: float = 0.01,
         status_period: float = 0.01,
         rating: float = 60e3,
+        on_change: Callable[[ForceChange], None] | None = None,
     ) -> None:
+        """on_change: called (on the simulator's thread) with every change of the applied force."""
         self.bus = bus
+        self.on_change = on_change
         self.command_id, self.status_id = base_id + COMMAND_OFFSET, base_id + STATUS_OFFSET
         self.command_timeout = command_timeout
         self.status_period = status_period
@@ -56,38 +78,51 @@ class CanActuatorSim:
         self.commands = 0
         self.bad_frames = 0
         self.history: list[tuple[float, float, float]] = [(time.monotonic(), 0.0, 0.0)]
+        self.send_lock = threading.Lock()
+        self.last_status = time.monotonic()
         self._stop = threading.Event()
-        self.thread = threading.Thread(target=self._run, name="can-actuator-sim", daemon=True)
+        self.threads = [
+            threading.Thread(target=self._receive, name="can-actuator-sim-rx", daemon=True),
+            threading.Thread(target=self._watch, name="can-actuator-sim-watchdog", daemon=True),
+        ]
 
     def start(self) -> CanActuatorSim:
-        self.thread.start()
+        for t in self.threads:
+            t.start()
         return self
 
     def stop(self) -> None:
         self._stop.set()
-        self.thread.join(1.0)
+        for t in self.threads:
+            t.join(1.0)
 
     def inject_fault(self, fault: bool = True) -> None:
         with self.lock:
             self.fault = fault
             if fault:
-                self._apply(0.0, 0.0)
+                self._apply(0.0, 0.0, "fault")
         self._send_status()
 
-    def _apply(self, leading: float, trailing: float) -> None:
+    def _apply(self, leading: float, trailing: float, cause: str) -> None:
         if (leading, trailing) != self.applied:
             self.applied = (leading, trailing)
-            self.history.append((time.monotonic(), leading, trailing))
+            now = time.monotonic()
+            self.history.append((now, leading, trailing))
+            if self.on_change is not None:
+                self.on_change(ForceChange(now, leading, trailing, cause, self.last_command))
 
     def _send_status(self) -> None:
         with self.lock:
             s = Status(
                 self.applied[0], self.applied[1], self.sequence, self.enabled, self.fault, self.timed_out, self.estop
             )
-        try:
-            self.bus.send(can.Message(arbitration_id=self.status_id, data=encode_status(s), is_extended_id=False))
-        except can.CanError:
-            pass
+        frame = can.Message(arbitration_id=self.status_id, data=encode_status(s), is_extended_id=False)
+        with self.send_lock:  # two threads send: frames must not interleave on a byte-stream bus
+            self.last_status = time.monotonic()
+            try:
+                self.bus.send(frame)
+            except can.CanError:
+                pass
 
     def _on_command(self, data: bytes) -> None:
         now = time.monotonic()
@@ -96,7 +131,7 @@ class CanActuatorSim:
         except CanFrameError:
             with self.lock:
                 self.bad_frames += 1
-                self._apply(0.0, 0.0)
+                self._apply(0.0, 0.0, "bad_frame")
             return
         with self.lock:
             self.commands += 1
@@ -105,35 +140,35 @@ class CanActuatorSim:
             self.sequence, self.enabled, self.estop = cmd.sequence, cmd.enable, cmd.estop
             if cmd.enable and not cmd.estop and not self.fault:
                 lim = self.rating
-                self._apply(max(-lim, min(lim, cmd.leading)), max(-lim, min(lim, cmd.trailing)))
+                self._apply(max(-lim, min(lim, cmd.leading)), max(-lim, min(lim, cmd.trailing)), "command")
             else:
-                self._apply(0.0, 0.0)
+                self._apply(0.0, 0.0, "estop" if cmd.estop else ("fault" if self.fault else "disabled"))
 
-    def _run(self) -> None:
-        last_status = time.monotonic()
+    def _receive(self) -> None:
+        """Command frames in, a status frame back for each (the bus's recv timeout only bounds the stop)."""
         while not self._stop.is_set():
-            with self.lock:
-                armed = self.last_command is not None and not self.timed_out
-                deadline = (self.last_command or 0.0) + self.command_timeout
-            wait = self.status_period if not armed else min(self.status_period, deadline - time.monotonic())
-            msg = self.bus.recv(timeout=max(wait, 0.0002))
+            msg = self.bus.recv(timeout=0.05)
             if msg is not None and msg.arbitration_id == self.command_id and not msg.is_extended_id:
                 self._on_command(bytes(msg.data))
                 self._send_status()
-                last_status = time.monotonic()
-                continue
+
+    def _watch(self) -> None:
+        """The command watchdog and the idle status frames, on a thread of their own: the watchdog must not
+        depend on how a bus honours recv timeouts (python-can's serial interface ignores them)."""
+        pause = 0.0
+        while not self._stop.wait(pause):
             now = time.monotonic()
             with self.lock:
-                expired = self.last_command is not None and now - self.last_command > self.command_timeout
-                if expired and not self.timed_out:
+                armed = self.last_command is not None and not self.timed_out
+                expired = armed and now - (self.last_command or 0.0) > self.command_timeout
+                if expired:
                     self.timed_out = True
-                    self._apply(0.0, 0.0)
-                    changed = True
-                else:
-                    changed = False
-            if changed or now - last_status >= self.status_period:
+                    self._apply(0.0, 0.0, "timeout")
+                idle = now - max(self.last_command or 0.0, self.last_status) >= self.status_period
+                left = (self.last_command or 0.0) + self.command_timeout - now if armed and not expired else 1.0
+            if expired or idle:
                 self._send_status()
-                last_status = now
+            pause = max(min(left + 50e-6, self.status_period), 0.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,10 +177,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--channel", default="vcan0", help="CAN channel (default: vcan0)")
     parser.add_argument("--base-id", type=lambda t: int(t, 0), default=DEFAULT_BASE_ID, help="command frame ID")
     parser.add_argument("--timeout", type=float, default=0.01, help="command timeout, s (default: 0.01)")
+    parser.add_argument(
+        "--print-changes",
+        action="store_true",
+        help="print every change of the applied force: applied TIME LEADING TRAILING CAUSE LAST_COMMAND_TIME "
+        "(monotonic s, N)",
+    )
     args, _ros = parser.parse_known_args(argv)
     kwargs: dict[str, Any] = {"interface": args.interface, "channel": args.channel}
+
+    def show(change: ForceChange) -> None:
+        print(change.line(), flush=True)
+
     with can.Bus(**kwargs) as bus:
-        sim = CanActuatorSim(bus, args.base_id, args.timeout).start()
+        sim = CanActuatorSim(bus, args.base_id, args.timeout, on_change=show if args.print_changes else None)
+        if args.print_changes:
+            print(f"ready {args.interface} {args.channel}", flush=True)
+        sim.start()
         try:
             while True:
                 time.sleep(1.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from railmpc_msgs_py.convert import decode_actuator, encode_estop, encode_vehicle
@@ -29,6 +30,19 @@ def measurement(k: int) -> object:
     return encode_vehicle(k * 1_000_000, m)
 
 
+class SensorStream:
+    """measurement(k), k = 0, 1, 2, ..., published `period` s apart (a sim's sensor stream)."""
+
+    def __init__(self, publisher: Any, period: float) -> None:
+        self.publisher, self.period, self.k = publisher, period, 0
+
+    def send(self, n: int) -> None:
+        for _ in range(n):
+            self.publisher.publish(measurement(self.k))
+            self.k += 1
+            time.sleep(self.period)
+
+
 def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> None:
     domain = next_domain()
     with Graph(domain, tmp_path) as graph, Probe(domain) as probe:
@@ -49,9 +63,7 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
             "the controller",
         )
         time.sleep(0.5)
-        for k in range(400):  # a 1 kHz sensor stream; the loop hangs at its 200th measurement
-            pub.publish(measurement(k))
-            time.sleep(0.001)
+        SensorStream(pub, 0.001).send(400)  # 1 kHz; the loop hangs at its 200th measurement
         time.sleep(0.1)
     fresh = [(t, cmd) for t, cmd in commands if not cmd.safety]
     zeros = [(t, cmd) for t, cmd in commands if cmd.safety]
@@ -76,15 +88,7 @@ def test_estop_latches_zero_until_reset_and_parameter_changes_are_checked(tmp_pa
             "the controller",
         )
         time.sleep(0.5)
-        k = 0
-
-        def send(n: int) -> None:
-            nonlocal k
-            for _ in range(n):
-                pub.publish(measurement(k))
-                k += 1
-                time.sleep(0.002)
-
+        send = SensorStream(pub, 0.002).send
         send(20)
         wait_for(lambda: len(commands) >= 15, 5.0, "commands")
         assert np.allclose(commands[-1][1].forces, -800.0)

@@ -1,0 +1,48 @@
+"""A CAN link between two processes on this machine: python-can's ``serial`` interface over two
+pseudo-terminals joined back to back (what ``socat pty pty`` does), for where there is no vcan.
+
+Each end is a real python-can bus (``can.Bus(interface="serial", channel=link.a)``) in any process; the
+bytes each end writes reach the other end unchanged. The joining thread lives in the test process."""
+
+from __future__ import annotations
+
+import os
+import select
+import threading
+import tty
+
+
+class PtyCanLink:
+    def __init__(self) -> None:
+        self._ends = [os.openpty() for _ in range(2)]  # (master, slave) each
+        for _, slave in self._ends:
+            tty.setraw(slave)  # no echo, no line editing: bytes pass as they are
+        self.a, self.b = (os.ttyname(slave) for _, slave in self._ends)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._join, name="pty-can-link", daemon=True)
+        self._thread.start()
+
+    def _join(self) -> None:
+        (ma, _), (mb, _) = self._ends
+        other = {ma: mb, mb: ma}
+        while not self._stop.is_set():
+            ready, _, _ = select.select([ma, mb], [], [], 0.05)
+            for fd in ready:
+                try:
+                    data = os.read(fd, 4096)
+                except OSError:  # an end not open yet, or closed
+                    continue
+                os.write(other[fd], data)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+        for master, slave in self._ends:
+            os.close(master)
+            os.close(slave)
+
+    def __enter__(self) -> PtyCanLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
