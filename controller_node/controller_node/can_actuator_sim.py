@@ -8,6 +8,11 @@ zero force and sets the TIMEOUT bit, so a controller that dies cannot leave a fo
 be injected (`inject_fault`): FAULT bit, zero force, until cleared. `history` keeps (time, leading,
 trailing) of every change of the applied force, for tests.
 
+Threads: one receives command frames and answers each with a status frame (a garbled frame or a bus
+error is counted in `receive_errors` and skipped); one is the command watchdog and sends the idle status
+frames (it does not rely on the bus's recv timeout, which python-can's serial interface ignores); with
+`on_change`, a third reports the changes, so a slow consumer never holds up the actuator.
+
     can_actuator_sim --interface socketcan --channel vcan0      # a stand-alone actuator on a real bus
     can_actuator_sim --interface serial --channel /dev/ttyUSB0 --print-changes   # python-can's serial link
 """
@@ -15,6 +20,9 @@ trailing) of every change of the applied force, for tests.
 from __future__ import annotations
 
 import argparse
+import queue
+import struct
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -60,9 +68,12 @@ class CanActuatorSim:
         rating: float = 60e3,
         on_change: Callable[[ForceChange], None] | None = None,
     ) -> None:
-        """on_change: called (on the simulator's thread) with every change of the applied force."""
+        """on_change: called with every change of the applied force, on a reporting thread of its own (a
+        slow or failing callback, e.g. a blocked stdout, never holds up the actuator)."""
         self.bus = bus
         self.on_change = on_change
+        self._changes: queue.SimpleQueue[ForceChange] = queue.SimpleQueue()
+        self.report_error: BaseException | None = None
         self.command_id, self.status_id = base_id + COMMAND_OFFSET, base_id + STATUS_OFFSET
         self.command_timeout = command_timeout
         self.status_period = status_period
@@ -81,10 +92,13 @@ class CanActuatorSim:
         self.send_lock = threading.Lock()
         self.last_status = time.monotonic()
         self._stop = threading.Event()
+        self.receive_errors = 0
         self.threads = [
             threading.Thread(target=self._receive, name="can-actuator-sim-rx", daemon=True),
             threading.Thread(target=self._watch, name="can-actuator-sim-watchdog", daemon=True),
         ]
+        if on_change is not None:
+            self.threads.append(threading.Thread(target=self._report, name="can-actuator-sim-report", daemon=True))
 
     def start(self) -> CanActuatorSim:
         for t in self.threads:
@@ -109,15 +123,27 @@ class CanActuatorSim:
             now = time.monotonic()
             self.history.append((now, leading, trailing))
             if self.on_change is not None:
-                self.on_change(ForceChange(now, leading, trailing, cause, self.last_command))
+                self._changes.put(ForceChange(now, leading, trailing, cause, self.last_command))
+
+    def _report(self) -> None:
+        assert self.on_change is not None
+        while not self._stop.is_set():
+            try:
+                change = self._changes.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            try:
+                self.on_change(change)
+            except Exception as exc:  # noqa: BLE001 - e.g. a closed stdout: reporting stops, the actuator not
+                self.report_error = exc
+                return
 
     def _send_status(self) -> None:
-        with self.lock:
-            s = Status(
-                self.applied[0], self.applied[1], self.sequence, self.enabled, self.fault, self.timed_out, self.estop
-            )
-        frame = can.Message(arbitration_id=self.status_id, data=encode_status(s), is_extended_id=False)
-        with self.send_lock:  # two threads send: frames must not interleave on a byte-stream bus
+        with self.send_lock:  # two threads send: frames must not interleave, nor go out older-first
+            with self.lock:
+                lead, trail = self.applied
+                s = Status(lead, trail, self.sequence, self.enabled, self.fault, self.timed_out, self.estop)
+            frame = can.Message(arbitration_id=self.status_id, data=encode_status(s), is_extended_id=False)
             self.last_status = time.monotonic()
             try:
                 self.bus.send(frame)
@@ -147,7 +173,13 @@ class CanActuatorSim:
     def _receive(self) -> None:
         """Command frames in, a status frame back for each (the bus's recv timeout only bounds the stop)."""
         while not self._stop.is_set():
-            msg = self.bus.recv(timeout=0.05)
+            try:
+                msg = self.bus.recv(timeout=0.05)
+            except (can.CanError, ValueError, struct.error):  # a garbled frame on a byte-stream link, or the
+                with self.lock:  # bus failing: no command taken (the watchdog zeroes), counted, go on
+                    self.receive_errors += 1
+                time.sleep(0.0005)  # not a busy loop if the bus stays broken
+                continue
             if msg is not None and msg.arbitration_id == self.command_id and not msg.is_extended_id:
                 self._on_command(bytes(msg.data))
                 self._send_status()
@@ -165,10 +197,12 @@ class CanActuatorSim:
                     self.timed_out = True
                     self._apply(0.0, 0.0, "timeout")
                 idle = now - max(self.last_command or 0.0, self.last_status) >= self.status_period
+                # armed: until the newest command expires; idle: poll within the timeout, so that a first
+                # command is never watched later than command_timeout after it came
                 left = (self.last_command or 0.0) + self.command_timeout - now if armed and not expired else 1.0
             if expired or idle:
                 self._send_status()
-            pause = max(min(left + 50e-6, self.status_period), 0.0)
+            pause = max(min(left + 50e-6, self.status_period, self.command_timeout), 0.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,11 +229,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ready {args.interface} {args.channel}", flush=True)
         sim.start()
         try:
-            while True:
-                time.sleep(1.0)
+            while all(t.is_alive() for t in sim.threads):
+                time.sleep(0.2)
         except KeyboardInterrupt:
             sim.stop()
-    return 0
+            return 0
+    dead = [t.name for t in sim.threads if not t.is_alive()]
+    print(f"can_actuator_sim: {', '.join(dead)} stopped ({sim.report_error or 'see above'})", file=sys.stderr)
+    return 1
 
 
 if __name__ == "__main__":

@@ -96,6 +96,9 @@ class ControllerNode(Node):
         super().__init__(NODE_NAME)
         p = declare(self, PARAMS, self.on_param)
         self.p = p
+        self.realtime = p["mode"] == "realtime"
+        # what the process asks of the OS: checked before anything starts (applied below)
+        self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.realtime, self.get_logger())
         vehicle = load_params(p["vehicle_params"] or None)
         self.dt = vehicle.sample_time
         try:
@@ -135,8 +138,6 @@ class ControllerNode(Node):
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.safety.start()
-        self.realtime = p["mode"] == "realtime"
-        self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.realtime, self.get_logger())
         self.tuning.apply()
         if self.realtime:
             quiet_gc()  # here, not at the first sample: a full collection takes ~15 ms

@@ -98,7 +98,13 @@ def set_realtime_priority(priority: int, logger: Any = None) -> bool:
 
 CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 PRIORITY_PARAM = ParamSpec(
-    "realtime_priority", 0, "realtime: SCHED_FIFO priority of every thread of the process (0: normal)", True, 0, 99
+    "realtime_priority",
+    0,
+    "realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread "
+    "(parameters, /diagnostics of the sim and the controller) stays on normal scheduling",
+    True,
+    0,
+    99,
 )
 CPU_LATENCY_PARAM = ParamSpec(
     "cpu_latency_us",
@@ -130,7 +136,9 @@ class RealtimeTuning:
     - always: the GIL switch interval at GIL_SWITCH_INTERVAL, so the 1 kHz thread is not held off for 5 ms
       by another thread of the process (the executor publishing /diagnostics).
 
-    A request the system refuses is logged once and the node runs on; `values()` reports what holds."""
+    A request the system refuses is logged (once: it is not asked again) and the node runs on; `values()`
+    reports what holds. `apply()` is called from the node's main thread (at start, and again once the graph
+    is connected)."""
 
     def __init__(
         self,
@@ -144,6 +152,7 @@ class RealtimeTuning:
         self.refusal_is_warning = refusal_is_warning
         self.fifo = False
         self._fifo_tried = False
+        self._affinity_refused = False
         self._latency_fd: int | None = None
         self._latency_refused = False
 
@@ -158,10 +167,15 @@ class RealtimeTuning:
 
     def apply(self) -> None:
         sys.setswitchinterval(GIL_SWITCH_INTERVAL)
-        if self.cpus:
-            _each_thread(lambda tid: os.sched_setaffinity(tid, self.cpus))
+        if self.cpus and not self._affinity_refused:
+            try:
+                _each_thread(lambda tid: os.sched_setaffinity(tid, self.cpus))
+            except OSError as exc:
+                self._affinity_refused = True
+                if self.logger is not None:
+                    self.logger.warning(f"cpu_affinity {sorted(self.cpus)}: refused ({exc}); all CPUs")
         if self.priority > 0 and (self.fifo or not self._fifo_tried):  # refused once: refused
-            self.fifo = set_realtime_priority(self.priority, None if self._fifo_tried else self.logger)
+            self.fifo = set_realtime_priority(self.priority, self.logger)
             self._fifo_tried = True
         if self.cpu_latency_us >= 0 and self._latency_fd is None and not self._latency_refused:
             try:
@@ -273,6 +287,8 @@ def spin_in_thread(executor: Executor, name: str = "railmpc-executor") -> thread
 
     thread = threading.Thread(target=spin, name=name, daemon=True)
     thread.start()
+    if thread.native_id is not None:  # registered before start() returns: no window for a FIFO re-apply
+        _NORMAL_THREADS.add(thread.native_id)
     return thread
 
 

@@ -13,7 +13,7 @@ track:
     duration: 2.0  # run length, s [0.001, 100000.0]. read-only.
     seed: 1  # random track seed (numpy PCG64) [0, 2147483647]. read-only.
     lookahead: 8  # samples published ahead of the sim's step [1, 8]. read-only.
-    realtime_priority: 0  # realtime: SCHED_FIFO priority of every thread of the process (0: normal) [0, 99]. read-only.
+    realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
     min_track_subscribers: 1  # the first sample waits until the track topic has this many matched subscribers (2: sim and recorder) [0, 100]. read-only.
 
@@ -25,7 +25,7 @@ sim:
     command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
     lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s [0.1, 3600.0].
     start_timeout: 30.0  # realtime: wait this long for the graph to connect, s [1.0, 600.0]. read-only.
-    realtime_priority: 0  # realtime: SCHED_FIFO priority of every thread of the process (0: normal) [0, 99]. read-only.
+    realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.
     cpu_affinity: ""  # the CPUs every thread of the process may run on, as taskset -c lists them (e.g. 1 or 0,2-3; empty: all). read-only.
     publish_suspension: true  # publish /railmpc/vehicle/suspension every step. read-only.
@@ -46,7 +46,7 @@ controller:
     max_force: 50000.0  # force clamp per actuator, N [1.0, 1000000.0].
     max_slew_rate: 20000000.0  # force slew-rate limit, N/s [1.0, 1000000000000.0].
     watchdog_timeout: 0.01  # zero force after this long without a command, s [0.001, 1.0].
-    realtime_priority: 0  # realtime: SCHED_FIFO priority of every thread of the process (0: normal) [0, 99]. read-only.
+    realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.
     cpu_affinity: ""  # the CPUs every thread of the process may run on, as taskset -c lists them (e.g. 1 or 0,2-3; empty: all). read-only.
     debug_stall_at_step: -1  # testing: hang the control loop at this step (-1: never) [-1, 2147483647]. read-only.

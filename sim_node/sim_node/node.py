@@ -141,6 +141,7 @@ class SimNode(Node):
         self.dt = self.vehicle.sample_time
         self.n = n_samples(p["duration"], self.dt, f"node '{NODE_NAME}' parameter 'duration'")
         self.mode: str = p["mode"]
+        self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         self.command_timeout: float = p["command_timeout"]
         self.lockstep_timeout: float = p["lockstep_command_timeout"]
         lv = self.vehicle.half_bogie_spacing
@@ -182,7 +183,6 @@ class SimNode(Node):
         self.newest: tuple[int, np.ndarray, float] | None = None  # realtime: (stamp, forces, receive time)
         self.lock = threading.RLock()  # the hot loop / 1 kHz thread and the executor thread (timers)
         self.rejections = Rejections(self.get_logger())
-        self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         self.cmd_guard = StampGuard(c.ACTUATOR_TOPIC)
 
         pub_events = c.hot_publisher_events()

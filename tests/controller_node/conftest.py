@@ -5,6 +5,7 @@ virtual machine wakes an idle vCPU. Where the request is refused, the tests run 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterator
 
 import pytest
@@ -13,7 +14,9 @@ from railmpc_msgs_py.runtime import RealtimeTuning
 
 @pytest.fixture(autouse=True)
 def node_cpu_latency_request() -> Iterator[None]:
+    switch_interval = sys.getswitchinterval()  # apply() sets the node's; the other tests keep Python's
     tuning = RealtimeTuning(priority=0, cpu_latency_us=0)
     tuning.apply()
     yield
     tuning.release()
+    sys.setswitchinterval(switch_interval)

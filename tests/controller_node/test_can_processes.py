@@ -64,19 +64,31 @@ def test_sigkill_of_the_controller_zeroes_the_can_actuator_within_20_ms(tmp_path
                 can_channel=link.a,
             )
             wait_for(lambda: pub.get_subscription_count() > 0, 20.0, "the controller")
-            feed = SensorStream(pub, 0.001).send  # 1 kHz
-            feed(300)
-            wait_for(lambda: any(ch[1:3] == (-800.0, -800.0) for ch in actuator.changes), 5.0, "the skyhook force")
-            assert graph.procs["controller"].poll() is None
-            t_kill = time.monotonic()
-            os.kill(graph.procs["controller"].pid, signal.SIGKILL)
-            feed(100)  # the sensors go on; nothing answers them
-            wait_for(lambda: actuator.changes[-1][3] == "timeout", 2.0, "zero force from the actuator's own timeout")
+            sensors = SensorStream(pub, 0.001)  # 1 kHz, from a thread of its own, through the kill
+            feeding = threading.Event()
+
+            def feed() -> None:
+                while feeding.is_set():
+                    sensors.send(1)
+
+            feeder = threading.Thread(target=feed)
+            feeding.set()
+            feeder.start()
+            try:
+                wait_for(lambda: any(ch[1:3] == (-800.0, -800.0) for ch in actuator.changes), 5.0, "skyhook force")
+                time.sleep(0.2)  # mid-run
+                assert graph.procs["controller"].poll() is None and actuator.changes[-1][3] == "command"
+                t_kill = time.monotonic()
+                os.kill(graph.procs["controller"].pid, signal.SIGKILL)
+                wait_for(lambda: actuator.changes[-1][3] == "timeout", 2.0, "zero force from the actuator's timeout")
+            finally:
+                feeding.clear()
+                feeder.join(2.0)
         finally:
             actuator.stop()
     t_zero, leading, trailing, cause, last_command = actuator.changes[-1]
     assert (leading, trailing) == (0.0, 0.0) and cause == "timeout" and last_command is not None
-    assert last_command <= t_kill + 0.005, "the last command frame came from the controller before it died"
+    assert t_kill < t_zero and last_command <= t_kill + 0.005, "the force was zeroed after the kill, not before"
     gap = t_zero - last_command
     assert 0.010 <= gap <= 0.020, f"actuator zeroed {1e3 * gap:.1f} ms after the last command frame"
     assert t_zero - t_kill <= 0.020 + 0.005, f"zero {1e3 * (t_zero - t_kill):.1f} ms after the SIGKILL"

@@ -6,6 +6,7 @@ import os
 import struct
 import sys
 import threading
+from pathlib import Path
 
 import pytest
 from railmpc_msgs_py.runtime import (
@@ -25,8 +26,29 @@ def current_cpu_latency_request() -> int:
         return int(struct.unpack("i", f.read(4))[0])
 
 
-can_hold_latency = os.access(CPU_LATENCY_DEVICE, os.W_OK)
-can_use_fifo = os.geteuid() == 0
+def latency_requests_held_here() -> int:
+    """How many PM QoS requests this process holds (its open descriptors on the device)."""
+    fds = Path("/proc/self/fd")
+    return sum(1 for fd in fds.iterdir() if os.path.realpath(fd) == CPU_LATENCY_DEVICE)
+
+
+def can_hold_latency() -> bool:
+    """Whether this process may hold a PM QoS request (tried, not guessed from the file mode)."""
+    try:
+        os.close(os.open(CPU_LATENCY_DEVICE, os.O_WRONLY))
+    except OSError:
+        return False
+    return True
+
+
+def can_use_fifo() -> bool:
+    """Whether this process may use SCHED_FIFO (root without CAP_SYS_NICE may not)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError:
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
 
 
 def test_cpu_lists_are_read_as_taskset_reads_them() -> None:
@@ -53,19 +75,20 @@ def test_a_cpu_this_machine_lacks_is_refused() -> None:
         parse_cpu_list(str(missing), "node 'sim' parameter 'cpu_affinity'")
 
 
-@pytest.mark.skipif(not can_hold_latency, reason=f"{CPU_LATENCY_DEVICE} not writable here")
+@pytest.mark.skipif(not can_hold_latency(), reason=f"{CPU_LATENCY_DEVICE} not writable here")
 def test_the_cpu_latency_request_is_held_while_the_node_runs_and_released_after() -> None:
     before = current_cpu_latency_request()
+    assert latency_requests_held_here() == 0
     tuning = RealtimeTuning(priority=0, cpu_latency_us=0)
     tuning.apply()
     try:
-        assert current_cpu_latency_request() == 0, "the kernel holds the request"
+        assert latency_requests_held_here() == 1 and current_cpu_latency_request() == 0, "the kernel holds it"
         assert tuning.values()["cpu_latency_us_held"] == 0
         tuning.apply()  # applying again (after discovery) opens no second request
-        assert tuning.values()["cpu_latency_us_held"] == 0
+        assert latency_requests_held_here() == 1
     finally:
         tuning.release()
-    assert tuning.values()["cpu_latency_us_held"] == -1
+    assert latency_requests_held_here() == 0 and tuning.values()["cpu_latency_us_held"] == -1
     assert current_cpu_latency_request() == before, "released: the system's own value again"
 
 
@@ -93,7 +116,7 @@ def test_a_refused_request_is_logged_once_and_the_node_runs_on(monkeypatch: pyte
     assert tuning.values()["cpu_latency_us_held"] == -1
 
 
-@pytest.mark.skipif(not can_use_fifo, reason="SCHED_FIFO needs root here")
+@pytest.mark.skipif(not can_use_fifo(), reason="SCHED_FIFO refused here")
 def test_fifo_for_every_thread_but_the_executors() -> None:
     started, done = threading.Barrier(3), threading.Event()
     tids: dict[str, int] = {}

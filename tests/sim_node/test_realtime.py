@@ -12,6 +12,7 @@ from railmpc_msgs_py.convert import decode_suspension
 
 from railmpc_msgs_py import contract as c
 from tests.railmpc_bringup.graph import Graph, Probe, load_sim_run, next_domain, railmpc_up, wait_for
+from tests.railmpc_msgs_py.test_runtime import can_hold_latency
 
 
 def test_realtime_run(tmp_path: Path) -> None:
@@ -24,7 +25,8 @@ def test_realtime_run(tmp_path: Path) -> None:
     # Timing targets are the benchmark's business (bench/bench_graph.py); here: the loop works and measures.
     assert 0.0 <= sim["late_share"] < 1.0 and sim["late_commands"] == round(sim["late_share"] * 2000)
     assert 0 <= sim["late_commands_sim_behind"] <= sim["late_commands"]
-    assert sim["cpu_latency_us_held"] in (0, -1) and sim["cpus"], "what the OS granted is reported"
+    expected = 0 if can_hold_latency() else -1  # held when this machine allows it (cpu_latency_us 0 by default)
+    assert sim["cpu_latency_us_held"] == expected and sim["cpus"], "what the OS granted is reported"
     assert 0.0 < sim["latency_ms"]["p50"] < 2.0
     assert out["rms"]["force_kN"]["leading"] > 0.5, "the skyhook forces were applied"
     assert out["diagnostics"]["controller"]["rejected_total"] == 0
