@@ -48,9 +48,12 @@ $(ROS_STAMP): $(ROS_PIP) $(ROS_FILES)
 test: setup lint
 	$(BIN)/python -m pytest -q tests
 
+# mypy: the core strict (railmpc_core/pyproject.toml); the ROS packages strict too, but calls into rclpy
+# are allowed untyped (rclpy ships no type hints)
 lint: setup
 	$(BIN)/ruff check --output-format concise .
 	cd railmpc_core && ../$(BIN)/mypy railmpc_core
+	$(BIN)/mypy --strict --allow-untyped-calls --ignore-missing-imports $(foreach p,$(ROS_PKGS),$(p)/$(p))
 
 demo: setup
 	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)$(if $(OUT), --out $(OUT))

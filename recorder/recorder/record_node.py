@@ -395,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "finished", path=str(path), messages=writer.message_count, counts=writer.counts, error=recorder.error
         )
         node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
     if recorder.error is not None:
         sys.stderr.write(f"record: error: {recorder.error}\n")
         return WRITE_ERROR

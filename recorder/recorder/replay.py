@@ -21,7 +21,6 @@ import json
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ import numpy as np
 import yaml
 
 from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
+from recorder.topics import TopicSpec
 
 USAGE_ERROR = 2
 NS_PER_S = 1_000_000_000
@@ -36,14 +36,6 @@ DEFAULT_LOOKAHEAD = 8
 DEFAULT_STEP_TOPIC = "/railmpc/step"
 DEFAULT_TRACK_TOPIC = "/railmpc/track"
 REPLAY_DEPTH = 1000  # publisher history: a slow subscriber of a reliable topic must not lose the replay
-
-
-@dataclass(frozen=True)
-class ReplayTopic:
-    name: str
-    type_name: str
-    reliability: str  # reliable | best_effort
-    durability: str  # volatile | transient_local
 
 
 def offered_reliability(metadata: dict[str, str]) -> tuple[str, str]:
@@ -64,7 +56,7 @@ def offered_reliability(metadata: dict[str, str]) -> tuple[str, str]:
     )
 
 
-def replay_plan(contents: LogContents, topics: Sequence[str] | None) -> tuple[list[ReplayTopic], list[Any]]:
+def replay_plan(contents: LogContents, topics: Sequence[str] | None) -> tuple[list[TopicSpec], list[Any]]:
     """The topics to publish and their messages sorted by log time; LogError for a topic the log lacks."""
     channels = contents.topic_channels()
     chosen = list(topics) if topics else sorted(channels)
@@ -77,7 +69,10 @@ def replay_plan(contents: LogContents, topics: Sequence[str] | None) -> tuple[li
         schema = contents.schemas.get(ch.schema_id)
         if schema is None:
             raise LogError(f"{contents.path}: topic {name} has no schema")
-        plan.append(ReplayTopic(name, schema.name, *offered_reliability(ch.metadata)))
+        try:
+            plan.append(TopicSpec(name, schema.name, *offered_reliability(ch.metadata)))
+        except ValueError as exc:  # a channel no ROS 2 publisher could have: not replayable
+            raise LogError(f"{contents.path}: {exc}") from None
     ids = {channels[t].id for t in chosen}
     messages = sorted((m for m in contents.messages if m.channel_id in ids), key=lambda m: m.log_time)
     return plan, messages
@@ -160,7 +155,7 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def publish(
-    plan: list[ReplayTopic],
+    plan: list[TopicSpec],
     messages: list[Any],
     contents: LogContents,
     args: argparse.Namespace,
@@ -202,7 +197,7 @@ def publish(
             )
         sys.stdout.flush()
         node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown()  # type: ignore[attr-defined]
     return 0
 
 

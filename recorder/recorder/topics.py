@@ -64,7 +64,7 @@ def contract_table() -> list[tuple[str, Any, Any]] | None:
         return None
     table = getattr(c, "TOPICS", None)
     if table is not None:
-        return [tuple(row)[:3] for row in table]  # type: ignore[misc]
+        return [tuple(row)[:3] for row in table]
     # The contract's names and QoS; the types as its docstring table gives them.
     joint_state = "sensor_msgs/msg/JointState"
     return [
