@@ -125,8 +125,8 @@ GIL_SWITCH_INTERVAL = 0.0002  # s; a thread waiting for the GIL gets it after th
 class RealtimeTuning:
     """What a real-time node process asks of the operating system, and whether it got it.
 
-    - ``priority`` > 0: SCHED_FIFO for every thread of the process (`set_realtime_priority`), applied again
-      by `apply()` because DDS starts threads of its own after the node is built;
+    - ``priority`` > 0: SCHED_FIFO for every thread of the process but the executor's (`set_realtime_priority`),
+      applied again by `apply()` because DDS starts threads of its own after the node is built;
     - ``cpu_latency_us`` >= 0: a PM QoS request on /dev/cpu_dma_latency, held (file open) until `release()`
       or the process ends, as cyclictest does. On a virtual machine an idle vCPU halts, and waking it for an
       arriving sample costs hundreds of microseconds; with the request at 0 the idle CPUs poll instead
