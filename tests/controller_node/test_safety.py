@@ -12,10 +12,17 @@ from controller_node.safety import SAFETY_STAMP, SafeActuator, SafetyLimits
 MS = 1_000_000
 
 
-def make(**limits: float) -> tuple[SafeActuator, NullDriver]:
-    driver = NullDriver()
+def make(driver: NullDriver | None = None, **limits: float) -> tuple[SafeActuator, NullDriver]:
+    driver = driver or NullDriver()
     safe = SafeActuator(driver, SafetyLimits(**{"max_force": 1000.0, "max_slew_rate": 1e6, **limits}))
     return safe, driver
+
+
+def wait_for_trip(safe: SafeActuator, timeout: float = 1.0) -> None:
+    """Until the watchdog has tripped (polled every 0.5 ms), at most `timeout` s."""
+    t0 = time.monotonic()
+    while safe.counters["watchdog_trips"] == 0 and time.monotonic() - t0 < timeout:
+        time.sleep(0.0005)
 
 
 def test_values_inside_the_limits_pass_to_the_bit() -> None:
@@ -41,9 +48,7 @@ def test_after_a_watchdog_zero_the_force_ramps_up_from_zero_over_one_sample() ->
     safe.start()
     try:
         safe.command(0, [100.0, 100.0])
-        t0 = time.monotonic()
-        while safe.counters["watchdog_trips"] == 0 and time.monotonic() - t0 < 1.0:
-            time.sleep(0.0005)
+        wait_for_trip(safe)
         assert safe.counters["watchdog_trips"] == 1
         out = safe.command(500 * MS, [1000.0, -1000.0])  # back after 0.5 s
         assert out.tolist() == [200.0, -200.0]
@@ -90,13 +95,11 @@ class TimedDriver(NullDriver):
 
 def test_watchdog_zeroes_once_within_its_timeout() -> None:
     driver = TimedDriver()
-    safe = SafeActuator(driver, SafetyLimits(max_force=1000.0, max_slew_rate=1e6, watchdog_timeout=0.01))
+    safe, _ = make(driver, watchdog_timeout=0.01)
     safe.start()
     try:
         safe.command(0, [300.0, 300.0])
-        t0 = time.monotonic()
-        while safe.counters["watchdog_trips"] == 0 and time.monotonic() - t0 < 1.0:
-            time.sleep(0.0005)
+        wait_for_trip(safe)
         assert driver.last is not None and driver.last[0] == SAFETY_STAMP and not driver.last[1].any()
         elapsed = driver.times[-1] - driver.times[-2]  # the command's write to the watchdog's zero
         assert 0.0099 <= elapsed <= 0.015, f"tripped {1e3 * elapsed:.1f} ms after the last command"
