@@ -53,7 +53,7 @@ test: setup lint
 lint: setup
 	$(BIN)/ruff check --output-format concise .
 	cd railmpc_core && ../$(BIN)/mypy railmpc_core
-	$(BIN)/mypy --strict --allow-untyped-calls --ignore-missing-imports $(foreach p,$(ROS_PKGS),$(p)/$(p))
+	MYPYPATH=railmpc_core $(BIN)/mypy --strict --allow-untyped-calls --ignore-missing-imports $(foreach p,$(ROS_PKGS),$(p)/$(p))
 
 demo: setup
 	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)$(if $(OUT), --out $(OUT))

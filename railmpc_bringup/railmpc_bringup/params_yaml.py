@@ -23,9 +23,9 @@ HEADER = """\
 
 def node_specs() -> list[tuple[str, Sequence[ParamSpec]]]:
     from controller_node.drivers.can import PARAMS as CAN
-    from controller_node.node import PARAMS as CONTROLLER
-    from sim_node.node import PARAMS as SIM
-    from track_node.node import PARAMS as TRACK
+    from controller_node.params import PARAMS as CONTROLLER
+    from sim_node.params import PARAMS as SIM
+    from track_node.params import PARAMS as TRACK
 
     return [("track", TRACK), ("sim", SIM), ("controller", tuple(CONTROLLER) + tuple(CAN))]
 

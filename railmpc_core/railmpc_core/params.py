@@ -12,6 +12,7 @@ Ks in parallel with a series spring Kr / damper Cs) exactly when::
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, fields, replace
 from importlib import resources
@@ -69,6 +70,12 @@ class VehicleParams:
     def delay_samples(self) -> int:
         """The delay in whole samples at dt (rounded to nearest)."""
         return int(round(self.delay / self.sample_time))
+
+    @property
+    def fingerprint(self) -> str:
+        """8 hex digits identifying these values (SHA-256 of every field's repr): equal sets, equal prints."""
+        text = ";".join(f"{f.name}={getattr(self, f.name)!r}" for f in fields(self))
+        return hashlib.sha256(text.encode()).hexdigest()[:8]
 
     def with_overrides(self, source: str = "override", **values: float | None) -> VehicleParams:
         """A copy with the given (non-None) values replaced and validated, e.g. ``speed=40.0``."""

@@ -57,6 +57,11 @@ def white_noise_intensity(p: VehicleParams) -> float:
     return 2.0 * math.pi**2 * p.track_roughness * p.speed
 
 
+def sample_variance(p: VehicleParams) -> float:
+    """W / dt ((m/s)^2): the variance of one held track-velocity sample w[k]."""
+    return white_noise_intensity(p) / p.sample_time
+
+
 def n_samples(duration: float, dt: float, source: str = "duration") -> int:
     if not math.isfinite(duration) or duration <= 0:
         raise ConfigError(f"{source}: duration = {duration!r} s must be positive")
@@ -71,7 +76,7 @@ def _from_history(samples: Vector, n: int, delay: int, dt: float, description: s
 def random_track(p: VehicleParams, duration: float, seed: int) -> Track:
     """White track velocity, variance W/dt per sample, from numpy's PCG64 generator seeded with `seed`."""
     n, delay = n_samples(duration, p.sample_time), p.delay_samples
-    sigma = math.sqrt(white_noise_intensity(p) / p.sample_time)
+    sigma = math.sqrt(sample_variance(p))
     samples = np.random.default_rng(seed).standard_normal(n + delay) * sigma
     return _from_history(samples, n, delay, p.sample_time, f"random (Ar={p.track_roughness:g} m, seed={seed})")
 

@@ -144,6 +144,12 @@ def discretise(model: ContinuousModel, dt: float) -> DiscreteModel:
     return DiscreteModel(A=ad, B1=bd[:, :nw], B2=bd[:, nw:], C=model.C.copy(), D1u=model.D1u.copy(), dt=dt)
 
 
+def deflection_rates(p: VehicleParams) -> Matrix:
+    """(2, 10): the secondary deflection rates [leading, trailing] from the state, Z3c' +/- lv theta' - Z1i' (m/s)."""
+    rates: Matrix = continuous_model(p).A[[I_DEFL_L, I_DEFL_R]]
+    return rates
+
+
 def discrete_model(p: VehicleParams) -> DiscreteModel:
     """The vehicle discretised at its own sample time p.sample_time."""
     return discretise(continuous_model(p), p.sample_time)

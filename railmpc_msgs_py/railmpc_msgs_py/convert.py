@@ -4,7 +4,8 @@ Every ``decode_*`` checks the message against the contract (railmpc_msgs_py.cont
 their order, the length of the field that carries the values, finiteness, and a valid stamp; it
 raises `MessageError` naming the topic, the kind of fault and the offending value. Every ``encode_*``
 checks its input the same way, so a NaN can never be published. Stamp order (monotonic per topic) is
-checked by `StampGuard`; `Rejections` counts rejected messages by kind and logs the first of each kind.
+checked by railmpc_core.loop.samples.StampGuard, and `Rejections` there counts rejected messages by kind.
+`MessageError` is the core's InputError: the per-step logic (railmpc_core.loop) raises the same error.
 """
 
 from __future__ import annotations
@@ -12,20 +13,21 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from railmpc_core.arrays import Vector
+from railmpc_core.loop.handshake import RunDescriptor
+from railmpc_core.loop.samples import NS_PER_S, InputError, stamp_to_ns
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
 
 from railmpc_msgs_py.contract import (
     ACTUATOR_TOPIC,
-    MODES,
     SAFETY_FRAME,
     STEP_TOPIC,
     SUSPENSION_JOINTS,
@@ -36,87 +38,20 @@ from railmpc_msgs_py.contract import (
     VEHICLE_TOPIC,
 )
 
-NS_PER_S = 1_000_000_000
-
-# The kinds of fault a message can have; diagnostics count rejections under these names.
-KINDS = ("type", "names", "length", "non_finite", "stamp", "out_of_order", "stale")
-
-
-class MessageError(ValueError):
-    """A message (or a value to be published) that breaks the contract.
-
-    `source` is the topic (or node/parameter) it came from, `kind` one of KINDS, and the text names
-    the offending value.
-    """
-
-    def __init__(self, source: str, kind: str, detail: str) -> None:
-        assert kind in KINDS, kind
-        super().__init__(f"{source}: {detail}")
-        self.source = source
-        self.kind = kind
-        self.detail = detail
-
+MessageError = InputError  # a message that breaks the contract: source (topic), kind, detail
 
 # ---- stamps --------------------------------------------------------------------------------------
 
 
 def time_to_ns(stamp: Time, source: str = "stamp") -> int:
     """builtin_interfaces/Time to integer nanoseconds (must be >= 0)."""
-    ns = int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
-    if stamp.sec < 0 or stamp.nanosec >= NS_PER_S:
-        raise MessageError(source, "stamp", f"stamp {stamp.sec} s + {stamp.nanosec} ns is not a valid time")
-    return ns
+    return stamp_to_ns(int(stamp.sec), int(stamp.nanosec), source)
 
 
 def ns_to_time(ns: int) -> Time:
     if ns < 0:
         raise MessageError("stamp", "stamp", f"stamp {ns} ns is negative")
     return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
-
-
-@dataclass(frozen=True)
-class SampleClock:
-    """Sample k <-> stamp t_k = k * dt_ns (integer nanoseconds, exact)."""
-
-    dt_ns: int
-
-    @classmethod
-    def from_seconds(cls, dt: float) -> SampleClock:
-        dt_ns = int(round(dt * NS_PER_S))
-        if dt_ns <= 0 or abs(dt_ns - dt * NS_PER_S) > 1e-6 * dt * NS_PER_S:
-            raise MessageError("sample_time", "stamp", f"sample time {dt!r} s is not a positive whole number of ns")
-        return cls(dt_ns)
-
-    def stamp(self, k: int) -> int:
-        return k * self.dt_ns
-
-    def step(self, stamp_ns: int, source: str) -> int:
-        """The sample index of a stamp; a stamp between samples is a contract error."""
-        k, rest = divmod(stamp_ns, self.dt_ns)
-        if rest:
-            raise MessageError(source, "stamp", f"stamp {stamp_ns} ns is not on the {self.dt_ns} ns sample grid")
-        return k
-
-
-class StampGuard:
-    """Stamps on one topic must not go backwards: equal = a repeat (allowed, reported), older = rejected."""
-
-    def __init__(self, source: str) -> None:
-        self.source = source
-        self.newest: int | None = None
-
-    def check(self, stamp_ns: int) -> bool:
-        """True when `stamp_ns` repeats the newest stamp, False when it is newer; raises when older."""
-        if self.newest is not None and stamp_ns < self.newest:
-            raise MessageError(
-                self.source, "out_of_order", f"stamp {stamp_ns} ns is older than the newest seen ({self.newest} ns)"
-            )
-        repeat = stamp_ns == self.newest
-        self.newest = stamp_ns
-        return repeat
-
-    def reset(self) -> None:
-        self.newest = None
 
 
 # ---- typed values ----------------------------------------------------------------------------------
@@ -275,19 +210,16 @@ def decode_actuator(msg: Any, source: str = ACTUATOR_TOPIC) -> ForceCommand:
     return ForceCommand(stamp, forces, frame == SAFETY_FRAME)
 
 
-def encode_step(stamp_ns: int, mode: str) -> Header:
-    if mode not in MODES:
-        raise MessageError(f"encode {STEP_TOPIC}", "type", f"mode '{mode}' is not one of {MODES}")
-    return Header(stamp=ns_to_time(stamp_ns), frame_id=mode)
+def encode_step(stamp: int, run: RunDescriptor) -> Header:
+    """The step handshake: stamp t_k, ``frame_id`` = the run's descriptor text."""
+    return Header(stamp=ns_to_time(stamp), frame_id=run.encode())
 
 
 def decode_step(msg: Any, source: str = STEP_TOPIC) -> tuple[int, str]:
-    """(stamp t_k in ns, mode)."""
+    """(stamp t_k in ns, the run descriptor's text: checked by whoever follows the run)."""
     if not isinstance(msg, Header):
         raise MessageError(source, "type", f"expected std_msgs/Header, got {type(msg).__name__}")
-    if msg.frame_id not in MODES:
-        raise MessageError(source, "names", f"Header.frame_id = '{msg.frame_id}', expected one of {MODES}")
-    return time_to_ns(msg.stamp, source), msg.frame_id
+    return time_to_ns(msg.stamp, source), str(msg.frame_id)
 
 
 def encode_clock(stamp_ns: int) -> Clock:
@@ -337,35 +269,3 @@ def decode_diagnostics(msg: DiagnosticArray) -> dict[str, dict[str, str]]:
 
 
 # ---- counting rejections ---------------------------------------------------------------------------
-
-
-class Logger(Protocol):
-    def warning(self, message: str) -> Any: ...
-
-
-@dataclass
-class Rejections:
-    """Rejected messages counted by kind (and by topic); the first of each (topic, kind) is logged."""
-
-    logger: Logger | None = None
-    by_kind: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
-    by_topic: dict[str, int] = field(default_factory=dict)
-
-    def note(self, error: MessageError) -> None:
-        key = f"{error.source}:{error.kind}"
-        first = key not in self.by_topic
-        self.by_kind[error.kind] = self.by_kind.get(error.kind, 0) + 1
-        self.by_topic[key] = self.by_topic.get(key, 0) + 1
-        if first and self.logger is not None:
-            self.logger.warning(f"rejected: {error} (further '{error.kind}' faults on {error.source} are only counted)")
-
-    @property
-    def total(self) -> int:
-        return sum(self.by_kind.values())
-
-    def as_values(self) -> dict[str, int]:
-        """Diagnostics key/values: rejected_total, rejected_<kind>, rejected[<topic>:<kind>]."""
-        out = {"rejected_total": self.total}
-        out.update({f"rejected_{k}": n for k, n in self.by_kind.items()})
-        out.update({f"rejected[{k}]": n for k, n in sorted(self.by_topic.items())})
-        return out

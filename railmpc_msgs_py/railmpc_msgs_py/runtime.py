@@ -18,6 +18,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import rclpy
+from railmpc_core.errors import EXIT_OK, EXIT_USAGE
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -29,12 +30,13 @@ from railmpc_msgs_py.contract import START_SETTLE
 from railmpc_msgs_py.convert import MessageError
 from railmpc_msgs_py.params import ParamSpec
 
-CONFIG_EXIT = 2
 _stop = threading.Event()
+_exit_status: list[int] = [EXIT_OK]
 
 
-def request_stop() -> None:
-    """Ask `run_node` to return (from any thread)."""
+def request_stop(status: int = EXIT_OK) -> None:
+    """Ask `run_node` to return (from any thread), with exit `status` (the highest asked for wins)."""
+    _exit_status[0] = max(_exit_status[0], status)
     _stop.set()
 
 
@@ -211,21 +213,22 @@ class RealtimeTuning:
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
-    """Run one node until SIGINT/SIGTERM or `request_stop()`; 0 on a clean stop, 2 on a config error."""
+    """Run one node until SIGINT/SIGTERM or `request_stop(status)`: 0 on a clean stop, the status asked for
+    by the node (1: its run failed, 2: a configuration refused at run time), 2 on a config error at start."""
     from railmpc_core.errors import ConfigError
 
     try:
         rclpy.init(args=sys.argv if argv is None else argv)
     except Exception as exc:  # noqa: BLE001 - rcl's own error (bad --ros-args, unreadable parameter file)
         print(f"error: cannot start: {exc}", file=sys.stderr, flush=True)
-        return CONFIG_EXIT
+        return EXIT_USAGE
     node: Node | None = None
     try:
         try:
             node = factory()
         except (ConfigError, MessageError, ValueError) as exc:
             print(f"error: {exc}", file=sys.stderr, flush=True)
-            return CONFIG_EXIT
+            return EXIT_USAGE
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         run = getattr(node, "run", None)
@@ -233,9 +236,9 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
             run(executor)
         else:
             spin_until_stopped(executor.spin_once)
-        return 0
+        return _exit_status[0]
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 0
+        return _exit_status[0]
     finally:
         close = getattr(node, "close", None)
         if callable(close):
@@ -341,9 +344,21 @@ class HotLoop:
                 count += 1
         return count
 
+    @classmethod
+    def beside(cls, node: Node) -> HotLoop:
+        """A hot loop on a node of its own, ``<name>_io``, in `node`'s context."""
+        io = rclpy.create_node(f"{node.get_name()}_io", context=node.context, start_parameter_services=False)
+        return cls(io)
+
     def spin(self) -> None:
         """Until SIGINT/SIGTERM or `request_stop()`."""
         spin_until_stopped(self.spin_once)
+
+    def wait(self, seconds: float) -> None:
+        """Wait `seconds`, taking the messages (running the callbacks) as they come."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0 and ros_ok():
+            self.spin_once(left)
 
     def destroy(self) -> None:
         self.guard.destroy()
@@ -352,6 +367,16 @@ class HotLoop:
 
 def _never_called(msg: Any) -> None:  # pragma: no cover - the hot loop takes the messages itself
     raise AssertionError("a hot subscription was spun by an executor")
+
+
+def hot_publishers(node: Node, topics: Sequence[str]) -> dict[str, Any]:
+    """A publisher per contract topic (its type and QoS from railmpc_msgs_py.contract.TOPICS), with no
+    QoS-event handlers (each one costs executor time at every wake-up)."""
+    from railmpc_msgs_py.contract import TOPICS, hot_publisher_events
+
+    spec = {topic: (msg_type, qos) for topic, msg_type, qos in TOPICS}
+    events = hot_publisher_events()
+    return {t: node.create_publisher(spec[t][0], t, spec[t][1], event_callbacks=events) for t in topics}
 
 
 class SubscriberGate:

@@ -10,7 +10,7 @@ track:
   ros__parameters:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
     track: "random"  # track spec: random | gradient | dip | crest | csv:FILE | replay:RUN.mcap. read-only.
-    duration: 2.0  # run length, s [0.001, 100000.0]. read-only.
+    duration: 0.0  # run length, s (0: follow the sim's; else it must agree) [0.0, 100000.0]. read-only.
     seed: 1  # random track seed (numpy PCG64) [0, 2147483647]. read-only.
     lookahead: 8  # samples published ahead of the sim's step [1, 8]. read-only.
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
@@ -21,15 +21,17 @@ sim:
   ros__parameters:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
     mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock). read-only.
-    duration: 2.0  # run length, s [0.001, 100000.0]. read-only.
+    duration: 2.0  # run length, s (the track node follows it) [0.001, 100000.0]. read-only.
     command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
+    track_hold: 20  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.
     lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s [0.1, 3600.0].
+    track_timeout: 10.0  # lockstep: wall time to wait for a track sample before the run stops with a fault, s [0.1, 3600.0].
     start_timeout: 30.0  # realtime: wait this long for the graph to connect, s [1.0, 600.0]. read-only.
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.
     cpu_affinity: ""  # the CPUs every thread of the process may run on, as taskset -c lists them (e.g. 1 or 0,2-3; empty: all). read-only.
     publish_suspension: true  # publish /railmpc/vehicle/suspension every step. read-only.
-    output_dir: ""  # write sim_run.npz and sim_summary.json here at the end (empty: none). read-only.
+    output_dir: ""  # write sim_run.npz and sim_summary.json here at the end (empty: a new folder sim-<date>-<time> in the working directory). read-only.
     exit_when_done: true  # exit after the last step. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
     min_vehicle_subscribers: 1  # step 0 waits until the vehicle topic has this many matched subscribers (2: controller and recorder) [0, 100]. read-only.
@@ -49,7 +51,6 @@ controller:
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.
     cpu_affinity: ""  # the CPUs every thread of the process may run on, as taskset -c lists them (e.g. 1 or 0,2-3; empty: all). read-only.
-    debug_stall_at_step: -1  # testing: hang the control loop at this step (-1: never) [-1, 2147483647]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
     mpc_gamma2: 1000.0  # LMI-MPC H-infinity level gamma^2 [1e-06, 1000000000000.0]. read-only.
     mpc_q1: 44.44444444444444  # weight on body accelerations, (m/s^2)^-2 [0.0, 1000000000000.0]. read-only.

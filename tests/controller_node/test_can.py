@@ -22,7 +22,7 @@ from controller_node.can_protocol import (
 )
 from controller_node.drivers.base import DriverError, load_driver
 from controller_node.drivers.can import CanDriver
-from controller_node.safety import SafeActuator, SafetyLimits
+from railmpc_core.loop.safety import SafeActuator, SafetyLimits
 
 from tests.railmpc_bringup.graph import wait_for
 

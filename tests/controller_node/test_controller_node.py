@@ -43,9 +43,13 @@ class SensorStream:
             time.sleep(self.period)
 
 
+FAULT_DRIVERS = Path(__file__).parent / "fault_drivers"  # a driver installed as a third party's would be
+
+
 def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> None:
     domain = next_domain()
     with Graph(domain, tmp_path) as graph, Probe(domain) as probe:
+        graph.env.update(PYTHONPATH=str(FAULT_DRIVERS), RAILMPC_STALL_AT_STEP="200")
         commands = probe.record(c.ACTUATOR_TOPIC, c.JointState, c.CONTROL_QOS, decode_actuator)
         pub = probe.publisher(c.VEHICLE_TOPIC, c.JointState, c.CONTROL_QOS)
         graph.start(
@@ -53,7 +57,7 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
             controller="skyhook",
             skyhook_corner_hz=0.0,
             mode="realtime",
-            debug_stall_at_step=200,
+            driver="stalling_topic",
             watchdog_timeout=0.01,
             realtime_priority=20,
         )
@@ -72,7 +76,7 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
     gap = zeros[0][0] - fresh[-1][0]
     assert 0.0 < gap <= 0.010 + 0.005, f"zero force {1e3 * gap:.1f} ms after the last command (watchdog 10 ms)"
     assert not zeros[0][1].forces.any() and zeros[0][1].stamp_ns == fresh[-1][1].stamp_ns
-    assert "hangs at step 200" in graph.log("controller")
+    assert "the control loop hangs at step 200" in graph.log("controller")
 
 
 def test_estop_latches_zero_until_reset_and_parameter_changes_are_checked(tmp_path: Path) -> None:

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 from controller_node.drivers.null import NullDriver
-from controller_node.safety import SAFETY_STAMP, SafeActuator, SafetyLimits
+from railmpc_core.loop.safety import SAFETY_STAMP, SafeActuator, SafetyLimits
 
 MS = 1_000_000
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from railmpc_core.loop.handshake import RunDescriptor
+from railmpc_core.params import load_params
 from railmpc_msgs_py.convert import (
     decode_diagnostics,
     decode_vehicle,
@@ -100,10 +102,11 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
                 pubs[c.TRACK_TOPIC].publish(msg)
                 injected[c.TRACK_TOPIC].add(kind)
             # the step topic (track's input)
-            bad_mode = encode_step(k_ns, "lockstep")
+            run = RunDescriptor("lockstep", int(round(DURATION / 0.001)), load_params().fingerprint)
+            bad_mode = encode_step(k_ns, run)
             bad_mode.frame_id = "fast"
             pubs[c.STEP_TOPIC].publish(bad_mode)
-            pubs[c.STEP_TOPIC].publish(encode_step(k_ns + 1, "lockstep"))
+            pubs[c.STEP_TOPIC].publish(encode_step(k_ns + 1, run))
             injected[c.STEP_TOPIC] |= {"names", "stamp"}
             time.sleep(0.05)
         assert graph.wait("sim", 60.0) == 0

@@ -93,5 +93,8 @@ def test_zero_order_hold_is_exact():
         k4 = f(x + h * k3)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     np.testing.assert_allclose(d.A @ x0 + d.B1 @ w + d.B2 @ u, x, rtol=1e-9, atol=1e-14)
-    np.testing.assert_allclose(d.A, expm(m.A * dt), rtol=1e-12)
+    # entry-wise against scipy's expm, relative to the matrix's scale: entries of ~1e-20 next to ~1 carry
+    # no information at rtol 1e-12 on their own (they differ at 2e-4 relative between BLAS builds)
+    reference = expm(m.A * dt)
+    np.testing.assert_allclose(d.A, reference, rtol=1e-12, atol=1e-13 * np.abs(reference).max())
     assert d.dt == dt

@@ -7,14 +7,11 @@ import math
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
+from railmpc_core.loop.handshake import RunDescriptor
 from railmpc_core.measurement import MEASUREMENT_NAMES, N_MEASUREMENTS
 from railmpc_core.vehicle import OUTPUT_NAMES, STATE_NAMES
 from railmpc_msgs_py.convert import (
-    KINDS,
     MessageError,
-    Rejections,
-    SampleClock,
-    StampGuard,
     decode_actuator,
     decode_diagnostics,
     decode_estop,
@@ -69,7 +66,8 @@ def test_round_trips_are_exact() -> None:
     assert zero.safety and zero.stamp_ns == 5_000_000
     s = decode_suspension(encode_suspension(7, [0.01, 0.02], [0.1, 0.2], [100.0, 200.0]))
     assert s.deflection.tolist() == [0.01, 0.02] and s.force.tolist() == [100.0, 200.0]
-    assert decode_step(encode_step(9_000_000, "realtime")) == (9_000_000, "realtime")
+    run = RunDescriptor("realtime", 60_000, "0123abcd")
+    assert decode_step(encode_step(9_000_000, run)) == (9_000_000, "realtime steps=60000 vehicle=0123abcd")
     assert decode_estop(encode_estop(True)) is True
     assert encode_clock(1_500_000_001).clock == Time(sec=1, nanosec=500_000_001)
 
@@ -102,14 +100,12 @@ def test_bad_actuator_messages_are_rejected_with_their_kind(mutate, kind: str, t
     assert str(err.value).startswith("/railmpc/actuator: ") and text in str(err.value)
 
 
-def test_wrong_type_and_wrong_step_mode() -> None:
+def test_a_message_of_the_wrong_type_is_rejected() -> None:
     with pytest.raises(MessageError, match="expected sensor_msgs/JointState") as err:
-        decode_vehicle(encode_step(0, "lockstep"))
+        decode_vehicle(encode_step(0, RunDescriptor("lockstep", 1, "0123abcd")))
     assert err.value.kind == "type"
-    bad = encode_step(0, "lockstep")
-    bad.frame_id = "turbo"
-    with pytest.raises(MessageError, match="frame_id = 'turbo'"):
-        decode_step(bad)
+    with pytest.raises(MessageError, match="expected std_msgs/Header"):
+        decode_step(encode_clock(0))
 
 
 def test_encoders_refuse_to_publish_bad_values() -> None:
@@ -125,37 +121,8 @@ def test_encoders_refuse_to_publish_bad_values() -> None:
 
 def test_stamps() -> None:
     assert time_to_ns(ns_to_time(3_000_000_123)) == 3_000_000_123
-    clock = SampleClock.from_seconds(0.001)
-    assert clock.dt_ns == 1_000_000 and clock.stamp(1234) == 1_234_000_000 and clock.step(1_234_000_000, "t") == 1234
-    with pytest.raises(MessageError, match="not on the 1000000 ns sample grid"):
-        clock.step(1_234_000_001, "/railmpc/track")
-    guard = StampGuard("/railmpc/vehicle")
-    assert guard.check(5) is False and guard.check(5) is True and guard.check(6) is False
-    with pytest.raises(MessageError, match="older than the newest seen") as err:
-        guard.check(4)
-    assert err.value.kind == "out_of_order" and guard.newest == 6
-
-
-class _Log:
-    def __init__(self) -> None:
-        self.lines: list[str] = []
-
-    def warning(self, message: str) -> None:
-        self.lines.append(message)
-
-
-def test_rejections_are_counted_and_logged_once_per_kind() -> None:
-    log = _Log()
-    r = Rejections(log)
-    for _ in range(5):
-        r.note(MessageError("/railmpc/track", "non_finite", "x"))
-    r.note(MessageError("/railmpc/track", "names", "y"))
-    r.note(MessageError("/railmpc/actuator", "names", "z"))
-    assert r.total == 7 and r.by_kind["non_finite"] == 5 and r.by_kind["names"] == 2
-    assert len(log.lines) == 3
-    values = r.as_values()
-    assert values["rejected[/railmpc/track:non_finite]"] == 5 and values["rejected_total"] == 7
-    assert set(KINDS) <= {k.removeprefix("rejected_") for k in values}
+    with pytest.raises(MessageError, match="negative"):
+        ns_to_time(-1)
 
 
 def test_diagnostics_round_trip() -> None:

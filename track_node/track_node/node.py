@@ -1,11 +1,13 @@
 """track node: the core's track generator (railmpc_core.track.make_track) on /railmpc/track.
 
-The whole track w[0..n-1] is generated at start from (track, duration, seed, vehicle_params), exactly as
-`railmpc simulate` generates it, or read from a recorded run (`track: replay:RUN.mcap`).
-The node is paced by the sim: on every /railmpc/step stamped t_k it
-publishes the samples up to k + lookahead it has not sent yet; a repeated step stamp (the sim is
-waiting, a sample may have been lost) re-sends w[k..]. So the sim always holds w[k] when it needs it,
-in lock-step and in real time, and the reliable track stream is never more than `lookahead` ahead.
+The sim owns the run: its first /railmpc/step message says the mode, the number of steps and its
+vehicle's fingerprint (railmpc_core.loop.handshake), and the whole track w[0..n-1] is generated then from
+(track, seed, vehicle_params) for that many steps, exactly as `railmpc simulate` generates it, or read
+from a recorded run (`track: replay:RUN.mcap`). A sim with other vehicle parameters, or another duration
+when ``duration`` is set here, is refused in one line (exit status 2). The node is paced by the sim
+(railmpc_core.loop.track_feed.TrackFeeder): on every step stamped t_k it publishes the samples up to
+k + lookahead not sent yet; a repeated step stamp re-sends w[k..]. So the sim always holds w[k] when it
+needs it, in lock-step and in real time, and the reliable track stream is never more than `lookahead` ahead.
 """
 
 from __future__ import annotations
@@ -13,47 +15,18 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from railmpc_core.errors import ConfigError
+from railmpc_core.errors import EXIT_USAGE, ConfigError
+from railmpc_core.loop.samples import Rejections, SampleClock
+from railmpc_core.loop.track_feed import TrackFeeder
 from railmpc_core.params import VehicleParams, load_params
-from railmpc_core.track import TRACK_KINDS, Track, make_track, n_samples
-from railmpc_msgs_py.convert import (
-    MessageError,
-    Rejections,
-    SampleClock,
-    StampGuard,
-    decode_step,
-    encode_diagnostics,
-    encode_track,
-)
-from railmpc_msgs_py.params import ParamSpec, declare
-from railmpc_msgs_py.runtime import PRIORITY_PARAM, SubscriberGate, run_node, set_realtime_priority
+from railmpc_core.track import Track, make_track, n_samples
+from railmpc_msgs_py.convert import MessageError, decode_step, encode_diagnostics, encode_track
+from railmpc_msgs_py.params import declare
+from railmpc_msgs_py.runtime import SubscriberGate, request_stop, run_node, set_realtime_priority
 from rclpy.node import Node
 
 from railmpc_msgs_py import contract as c
-
-NODE_NAME = "track"
-PARAMS = (
-    ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
-    ParamSpec("track", "random", f"track spec: {' | '.join(TRACK_KINDS)} | replay:RUN.mcap", read_only=True),
-    ParamSpec("duration", 2.0, "run length, s", read_only=True, low=0.001, high=1e5),
-    ParamSpec("seed", 1, "random track seed (numpy PCG64)", read_only=True, low=0, high=2**31 - 1),
-    ParamSpec(
-        "lookahead", c.LOOKAHEAD, "samples published ahead of the sim's step", read_only=True, low=1, high=c.LOOKAHEAD
-    ),
-    PRIORITY_PARAM,
-    ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
-    ParamSpec(
-        "min_track_subscribers",
-        1,
-        "the first sample waits until the track topic has this many matched subscribers (2: sim and recorder)",
-        read_only=True,
-        low=0,
-        high=100,
-    ),
-)
-
-
-REPLAY = "replay:"
+from track_node.params import NODE_NAME, PARAMS, REPLAY
 
 
 def replayed_track(path: str, vehicle: VehicleParams, duration: float, source: str) -> Track:
@@ -70,7 +43,7 @@ def replayed_track(path: str, vehicle: VehicleParams, duration: float, source: s
     except (LogError, OSError) as exc:
         raise ConfigError(f"{source}: replay:{path}: {exc}") from None
     n = n_samples(duration, dt, source)
-    expected = np.arange(n, dtype=np.int64) * int(round(dt * 1e9))
+    expected = np.arange(n, dtype=np.int64) * SampleClock.from_seconds(dt).dt_ns
     if stamps.size < n or not np.array_equal(stamps[:n], expected):
         have = int(np.searchsorted(stamps, expected[-1], side="right")) if stamps.size else 0
         raise ConfigError(
@@ -83,20 +56,16 @@ def replayed_track(path: str, vehicle: VehicleParams, duration: float, source: s
 class TrackNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        p = declare(self, PARAMS)
+        p = self.p = declare(self, PARAMS)
         source = f"node '{NODE_NAME}' parameter"
-        vehicle = load_params(p["vehicle_params"] or None)
-        if p["track"].startswith(REPLAY):
-            self.track = replayed_track(p["track"][len(REPLAY) :], vehicle, p["duration"], f"{source} 'track'")
-        else:
-            self.track = make_track(p["track"], vehicle, p["duration"], p["seed"], source=f"{source} 'track'")
-        self.w = self.track.inputs()
-        self.clock = SampleClock.from_seconds(vehicle.sample_time)
-        self.lookahead = int(p["lookahead"])
-        self.sent = -1  # highest sample index published
-        self.resent = 0
+        self.vehicle = load_params(p["vehicle_params"] or None)
+        dt = self.vehicle.sample_time
+        own_steps = n_samples(p["duration"], dt, f"{source} 'duration'") if p["duration"] else None
+        self.track(1)  # the spec checked now, not at the first step: a bad one fails the start
+        clock = SampleClock.from_seconds(dt)
+        lookahead = int(p["lookahead"])
+        self.feeder = TrackFeeder(self.make, self.vehicle.fingerprint, own_steps, lookahead, clock, c.STEP_TOPIC)
         self.rejections = Rejections(self.get_logger())
-        self.guard = StampGuard(c.STEP_TOPIC)
         self.pub = self.create_publisher(
             c.JointState, c.TRACK_TOPIC, c.TRACK_QOS, event_callbacks=c.hot_publisher_events()
         )
@@ -110,34 +79,43 @@ class TrackNode(Node):
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         if p["realtime_priority"] > 0:
             set_realtime_priority(int(p["realtime_priority"]), self.get_logger())
-        self.get_logger().info(f"{self.track.description}: {len(self.w)} samples at {vehicle.sample_time:g} s")
+        self.description = "waiting for the sim's run"
+        self.get_logger().info(f"track '{p['track']}': generated for the sim's run at its first step")
+
+    def track(self, steps: int) -> Track:
+        """The track of `steps` samples, as `railmpc simulate` generates it (ConfigError naming a bad spec)."""
+        source, p, dt = f"node '{NODE_NAME}' parameter 'track'", self.p, self.vehicle.sample_time
+        if p["track"].startswith(REPLAY):
+            return replayed_track(p["track"][len(REPLAY) :], self.vehicle, steps * dt, source)
+        return make_track(p["track"], self.vehicle, steps * dt, p["seed"], source=source)
+
+    def make(self, steps: int) -> np.ndarray:
+        """w (steps, 2) for the sim's run of `steps` samples."""
+        track = self.track(steps)
+        self.description = track.description
+        self.get_logger().info(f"{track.description}: {steps} samples at {self.vehicle.sample_time:g} s")
+        return track.inputs()
 
     def on_step(self, msg: c.Header) -> None:
         try:
-            stamp, mode = decode_step(msg)
-            k = self.clock.step(stamp, c.STEP_TOPIC)
-            if mode == "lockstep" and k > self.sent + 1:  # a lock-step sim cannot be past what it was sent
-                raise MessageError(c.STEP_TOPIC, "stamp", f"step {k} is beyond the samples sent (up to {self.sent})")
-            repeat = self.guard.check(stamp)
+            stamp, descriptor = decode_step(msg)
+            samples = self.feeder.on_step(stamp, descriptor, self.start_gate.ready())
         except MessageError as err:
             self.rejections.note(err)
             return
-        if self.sent < 0 and not self.start_gate.ready():
-            return  # the sim re-sends its step until we answer
-        n = len(self.w)
-        if repeat:  # the sim is still waiting: re-send what it may have lost
-            for j in range(k, min(self.sent, n - 1) + 1):
-                self.pub.publish(encode_track(self.clock.stamp(j), self.w[j]))
-                self.resent += 1
-        for j in range(max(self.sent + 1, k), min(k + self.lookahead, n - 1) + 1):
-            self.pub.publish(encode_track(self.clock.stamp(j), self.w[j]))
-            self.sent = j
+        except ConfigError as err:  # the sim's run is not this node's: refuse it, in one line
+            self.get_logger().error(str(err))
+            request_stop(EXIT_USAGE)
+            return
+        for k, w in samples:
+            self.pub.publish(encode_track(self.feeder.clock.stamp(k), w))
 
     def publish_diagnostics(self) -> None:
-        values = {"samples": len(self.w), "published": self.sent + 1, "resent": self.resent}
+        f = self.feeder
+        values = {"samples": f.samples, "published": f.sent + 1, "resent": f.resent}
         values.update(self.rejections.as_values())
         level = "warn" if self.rejections.total else "ok"
-        self.diag.publish(encode_diagnostics(time.time_ns(), NODE_NAME, level, self.track.description, values))
+        self.diag.publish(encode_diagnostics(time.time_ns(), NODE_NAME, level, self.description, values))
 
 
 def main() -> int:

@@ -1,7 +1,7 @@
 """The actuator driver interface and its discovery through the entry-point group `railmpc.actuator_drivers`.
 
 A driver is the last step between the controller and the actuators. The controller node never calls
-it directly: every call goes through `controller_node.safety.SafeActuator`, which clamps, slew-limits,
+it directly: every call goes through `railmpc_core.loop.safety.SafeActuator`, which clamps, slew-limits,
 watches the control loop and latches the emergency stop, so a driver only moves numbers to hardware.
 
 Life cycle (called by the controller node, in this order)::

@@ -3,7 +3,9 @@
 Without constraints the LMI optimum is the central H-infinity gain at every state (railmpc_core.lmi), so
 the controller is then the static state feedback of `linear_form()` and `predict` gives its exact RMS.
 With u_max / defl_max set, states whose certificate fails get a fresh SDP solve; the result of every
-step is kept in `last_result` and the path counts in `path_counts`.
+step is kept in `last_result` and the path counts in `path_counts`. This is the controller of `railmpc
+simulate` and of the lock-step graph; in real time the SDP runs in another process
+(railmpc_core.controllers.mpc_realtime).
 """
 
 from __future__ import annotations
@@ -17,12 +19,12 @@ import numpy as np
 
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.base import LinearController
+from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.errors import ConfigError
-from railmpc_core.lmi.background import BackgroundGain, BackgroundLmiSolver
 from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX, LmiConfig, LmiMpcSolver, LmiResult
 from railmpc_core.measurement import N_MEASUREMENTS, STATE
 from railmpc_core.params import VehicleParams
-from railmpc_core.track import white_noise_intensity
+from railmpc_core.track import sample_variance
 from railmpc_core.vehicle import N_INPUTS, discrete_model
 
 MpcConfig = LmiConfig  # one configuration dataclass for the solver and the controller
@@ -31,22 +33,14 @@ MpcConfig = LmiConfig  # one configuration dataclass for the solver and the cont
 class MpcController:
     """LMI-MPC state feedback u[k] = F(x[k]) x[k], F(x0) = Y Q^-1 from Theorem 3.1 at x0."""
 
-    def __init__(self, p: VehicleParams, config: MpcConfig | None = None, source: str = "mpc",
-                 realtime: bool = False) -> None:
-        """realtime=False: every step solves the LMI before returning (offline simulation: exact, slow when
-        constraints bind). realtime=True: SDPs run in a child process (lmi.background) and step() never
-        waits; the applied gain is the optimum for a state a few samples old. Call close() when done."""
+    def __init__(self, p: VehicleParams, config: MpcConfig | None = None, source: str = "mpc") -> None:
+        """Every step solves the LMI at x[k] before returning (exact; slow while constraints bind)."""
         self.config = (config or MpcConfig()).validated(source)
-        model = discrete_model(p)
-        wvar = white_noise_intensity(p) / p.sample_time
-        self.solver = LmiMpcSolver(model, self.config, w_variance=wvar, source=source)
-        self.background: BackgroundLmiSolver | None = None
-        if realtime and self.solver.constrained:
-            self.background = BackgroundLmiSolver(model, self.config, w_variance=wvar)
+        self.solver = LmiMpcSolver(discrete_model(p), self.config, w_variance=sample_variance(p), source=source)
         self.name = "mpc"
-        self.last_result: LmiResult | None = None  # realtime=False: the LMI result of the last step
-        self.last_background: BackgroundGain | None = None  # realtime=True: the gain info of the last step
-        self.path_counts: Counter[str] = Counter()
+        self.gain_age = 0  # the gain is always solved for the current state
+        self.last_result: LmiResult | None = None  # the LMI result of the last step
+        self.path_counts: Counter[GainPath] = Counter()
         self.status_counts: Counter[str] = Counter()
 
     @property
@@ -57,7 +51,6 @@ class MpcController:
     def reset(self) -> None:
         self.solver.reset()
         self.last_result = None
-        self.last_background = None
         self.path_counts.clear()
         self.status_counts.clear()
 
@@ -65,23 +58,17 @@ class MpcController:
         """Solve the LMI at state x (10,) without applying it."""
         return self.solver.solve(x)
 
+    @property
+    def last_path(self) -> GainPath | None:
+        return None if self.last_result is None else self.last_result.path
+
     def step(self, m: Vector) -> Vector:
         x = np.asarray(m, dtype=float)[STATE]
-        result: BackgroundGain | LmiResult
-        if self.background is not None:
-            result = self.last_background = self.background.gain(x)
-        else:
-            result = self.last_result = self.solver.solve(x)
+        result = self.last_result = self.solver.solve(x)
         self.path_counts[result.path] += 1
         self.status_counts[result.status] += 1
         u: Vector = result.F @ x
         return u
-
-    def close(self) -> None:
-        """Stop the background solver process (realtime=True); harmless otherwise."""
-        if self.background is not None:
-            self.background.close()
-            self.background = None
 
     def linear_form(self) -> LinearController | None:
         """The unconstrained limit u = F_inf x (exactly this controller when no constraint is set)."""
@@ -139,13 +126,13 @@ def add_mpc_options(parser: argparse.ArgumentParser) -> None:
 
 
 def mpc_from_args(p: VehicleParams, args: argparse.Namespace | None = None, config: MpcConfig | None = None,
-                  source: str = "--controller mpc", realtime: bool = False) -> MpcController:
+                  source: str = "--controller mpc") -> MpcController:
     """The factory's entry: an MpcController for vehicle p from CLI args (add_mpc_options) and/or a config."""
     cfg = config or MpcConfig()
     if args is not None:
         cfg = mpc_config_from_args(args, cfg)
     try:
-        return MpcController(p, cfg, source=source, realtime=realtime)
+        return MpcController(p, cfg, source=source)
     except np.linalg.LinAlgError as exc:
         raise ConfigError(f"{source}: the LMI-MPC could not be built ({exc})") from exc
 

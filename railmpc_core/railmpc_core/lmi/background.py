@@ -1,17 +1,17 @@
-"""The LMI-MPC for a real-time loop: certificate in the loop, SDP in a separate process, a gain always ready.
+"""SDPs of Theorem 3.1 solved in a child process, so that a 1 kHz loop never waits for one.
 
-An SDP solve takes tens of ms here (docs/lmi.md), far more than a 1 ms control period, and a solver
-running in a thread of the loop's process holds the GIL in chunks (DESIGN.md §3). `BackgroundLmiSolver`:
+An SDP solve takes milliseconds (docs/lmi.md), more than a 1 ms control period, and a solver running
+in a thread of the loop's process holds the GIL in chunks of milliseconds (docs/architecture.md). So:
 
-- `gain(x)` (in the loop, microseconds): if the oracle certificate holds at x, F_inf (path
-  "certificate"). Otherwise it hands x to the child process if that one is idle, and returns the newest
-  SDP gain received so far (path "sdp-async", `age` = samples since the state it was solved for), or the
-  rest gain before any arrived (path "rest").
-- the child process builds its own LmiMpcSolver from the same model and config and solves the latest
-  state handed to it; results come back through a pipe and are picked up without blocking.
+- `offer(k, x)` (in the loop, microseconds): hands the state x of sample k to the child process when it
+  is idle (otherwise the state is dropped: the child is busy with an older one);
+- `newest()` (in the loop, microseconds): the newest SDP result received, tagged with the sample whose
+  state it was solved for, or None before the first one;
+- the child builds its own LmiMpcSolver from the same model and configuration and solves the states it
+  is handed; results come back through a pipe and are picked up without blocking.
 
-The gain applied is therefore the LMI optimum for a state a few samples old: the standard compromise of
-a solver slower than the loop. `close()` (or the context manager) stops the child.
+Which gain to apply is the real-time controller's choice (railmpc_core.controllers.mpc_realtime).
+`close()` (or the context manager) stops the child.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import time
+from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
@@ -26,87 +27,87 @@ from typing import Any
 import numpy as np
 
 from railmpc_core.arrays import Matrix, Vector
+from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.lmi.solver import LmiConfig, LmiMpcSolver
 from railmpc_core.vehicle import DiscreteModel
 
+SOLVE_TIMES_KEPT = 10_000  # the child's newest solve times held for percentiles (bounded: a 1 kHz process)
+
 
 @dataclass(frozen=True)
-class BackgroundGain:
-    """F to apply now; path "certificate" | "sdp-async" | "rest"; age in calls since its state; last status."""
+class SolvedGain:
+    """An SDP gain F (2 x 10) solved in the child for the state of sample `k`; the solver's status."""
 
+    k: int
     F: Matrix
-    path: str
-    age: int
     status: str
 
 
 def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float) -> None:
     solver = LmiMpcSolver(model, config, w_variance=w_variance)
-    conn.send(("ready", solver.rest_gain))
+    conn.send(("ready", None))
     while True:
         msg = conn.recv()
         if msg is None:
             break
-        tag, x = msg
+        k, x = msg
         r = solver.solve(np.asarray(x))
-        conn.send(("result", (tag, r.F, r.path, r.status, r.solve_ms)))
+        conn.send(("result", (k, r.F, str(r.path), r.status, r.solve_ms)))
+
+
+def _spawn_single_threaded(proc: mp.process.BaseProcess) -> None:
+    """Start `proc`; the spawned child imports numpy before its target runs, so its BLAS gets one thread
+    through the environment it inherits."""
+    saved = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    os.environ.update({k: "1" for k in saved})
+    try:
+        proc.start()
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class BackgroundLmiSolver:
     """See the module docstring. `start_timeout_s` bounds the wait for the child to build its solver."""
 
-    def __init__(self, model: DiscreteModel, config: LmiConfig | None = None, w_variance: float = 0.27,
+    def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float,
                  start_timeout_s: float = 60.0) -> None:
-        self.local = LmiMpcSolver(model, config, w_variance=w_variance)  # certificate + validation here
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker, args=(child, model, self.local.config, w_variance), daemon=True)
-        # the spawned child imports numpy before _worker runs: give it one BLAS thread through its environment
-        saved = {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-        os.environ.update({k: "1" for k in saved})
-        try:
-            self._proc.start()
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+        self._proc = ctx.Process(target=_worker, args=(child, model, config, w_variance), daemon=True)
+        _spawn_single_threaded(self._proc)
         if not self._conn.poll(start_timeout_s):
             self.close()
             raise RuntimeError("LMI background solver did not start")
-        _, rest = self._conn.recv()
-        self.rest_gain: Matrix = np.asarray(rest)
-        self._calls = 0
+        self._conn.recv()
         self._in_flight: int | None = None
-        self._latest: tuple[int, Matrix, str] | None = None  # (call index of its state, F, status)
-        self.solve_ms: list[float] = []
+        self._newest: SolvedGain | None = None
+        self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)
 
     def _drain(self) -> None:
         while self._conn.poll():
             kind, payload = self._conn.recv()
             if kind == "result":
-                tag, f, path, status, ms = payload
+                k, f, path, status, ms = payload
                 self._in_flight = None
                 self.solve_ms.append(float(ms))
-                if path in ("sdp", "x0-zero", "certificate"):
-                    self._latest = (int(tag), np.asarray(f), str(status))
+                if path in (GainPath.SDP, GainPath.REST, GainPath.CERTIFICATE):  # a gain solved for its state
+                    self._newest = SolvedGain(int(k), np.asarray(f), str(status))
 
-    def gain(self, x: Vector) -> BackgroundGain:
-        """The gain to apply at state x now (never waits for the SDP)."""
-        self._calls += 1
-        x = np.asarray(x, dtype=float)
-        loc = self.local
-        if loc.config.use_certificate and float(x @ loc.oracle.X @ x) + loc.g2w2 <= loc.alpha2_bound:
-            return BackgroundGain(loc.oracle.F, "certificate", 0, "optimal")
+    def offer(self, k: int, x: Vector) -> None:
+        """Hand the state x (10,) of sample k to the child if it is idle (never waits)."""
         self._drain()
         if self._in_flight is None:
-            self._conn.send((self._calls, x))
-            self._in_flight = self._calls
-        if self._latest is None:
-            return BackgroundGain(self.rest_gain, "rest", 0, "pending")
-        tag, f, status = self._latest
-        return BackgroundGain(f, "sdp-async", self._calls - tag, status)
+            self._conn.send((k, np.asarray(x, dtype=float)))
+            self._in_flight = k
+
+    def newest(self) -> SolvedGain | None:
+        """The newest gain received from the child (never waits), None before the first."""
+        self._drain()
+        return self._newest
 
     def wait_idle(self, timeout_s: float = 10.0) -> bool:
         """Block until no solve is in flight (for tests and shutdown), True if so."""

@@ -1,6 +1,6 @@
 """The LMI-MPC of Theorem 3.1: at each state x0, min alpha^2 s.t. (17)-(20), F = Y Q^-1 -- with its fast paths.
 
-Paths (every LmiResult names the one that produced its F):
+Paths (every LmiResult names the one that produced its F, a railmpc_core.controllers.gain_path.GainPath):
 
 - ``certificate``: the H-infinity oracle (P = X, F = F_inf, alpha^2 = x0'Xx0 + gamma^2 wbar^2) is the optimum
   of (17)-(18) for every x0; if it also satisfies (19)-(20) at this x0 it is the optimum of the whole LMI.
@@ -12,10 +12,10 @@ Paths (every LmiResult names the one that produced its F):
 
   so the check is one quadratic form and a comparison.
 - ``sdp``: the scaled delta-form SDP (railmpc_core.lmi.formulation) on the chosen backend.
-- ``x0-zero``: at x0 = 0 the objective does not determine F ((17) only fixes alpha^2 = gamma^2 wbar^2, any
+- ``rest``: at x0 = 0 the objective does not determine F ((17) only fixes alpha^2 = gamma^2 wbar^2, any
   Q, Y feasible in (18)-(20) are optimal). The rest gain is used: the oracle gain if it passes the
   certificate at alpha^2 = gamma^2 wbar^2, else the SDP gain at x0 = 0 computed once at construction.
-- ``last-gain``: the SDP failed, was infeasible at this state, or ran out of time: the last valid gain is
+- ``last_gain``: the SDP failed, was infeasible at this state, or ran out of time: the last valid gain is
   kept and the result's status says why.
 """
 
@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from railmpc_core.arrays import Matrix, Vector
+from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import ALL_BACKENDS, Backend, BackendResult, make_backend
 from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint, default_scaling
@@ -40,7 +41,7 @@ DEFAULT_WBAR = 0.5  # m/s: ~ one standard deviation of one track-velocity sample
 SUGGESTED_U_MAX = 60e3  # N per actuator
 SUGGESTED_DEFL_MAX = 0.06  # m, secondary deflection each end
 DEFAULT_BACKEND = "ipm"
-PATHS = ("certificate", "sdp", "x0-zero", "last-gain")
+PATHS = (GainPath.CERTIFICATE, GainPath.SDP, GainPath.REST, GainPath.LAST_GAIN)
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,7 @@ class LmiResult:
     """
 
     F: Matrix
-    path: str
+    path: GainPath
     alpha2: float | None
     status: str
     solve_ms: float
@@ -224,27 +225,33 @@ class LmiMpcSolver:
         self.last_gain = self.rest_gain
 
     # --- the solve --------------------------------------------------------------------------------------
+    def certified_alpha2(self, x0: Vector) -> float | None:
+        """alpha^2 = x0'X x0 + gamma^2 wbar^2 when the certificate holds at x0 (F_inf is then the optimum of
+        the whole LMI, (19)-(20) included), else None (also when the certificate is switched off)."""
+        alpha2 = float(x0 @ self._x @ x0) + self.g2w2
+        return alpha2 if self.config.use_certificate and alpha2 <= self.alpha2_bound else None
+
     def solve(self, x0: Vector) -> LmiResult:
         """The gain for state x0 (10,), SI units."""
         t0 = time.perf_counter()
         x0 = np.asarray(x0, dtype=float)
-        alpha2 = float(x0 @ self._x @ x0) + self.g2w2
-        if self.config.use_certificate and alpha2 <= self.alpha2_bound:
+        alpha2 = self.certified_alpha2(x0)
+        if alpha2 is not None:
             self.last_gain = self._f
-            return LmiResult(self._f, "certificate", alpha2, "optimal", (time.perf_counter() - t0) * 1e3, None)
+            return LmiResult(self._f, GainPath.CERTIFICATE, alpha2, "optimal", (time.perf_counter() - t0) * 1e3, None)
         if not np.any(x0 / self.scaling.sx):
             self.last_gain = self.rest_gain
-            return LmiResult(self.rest_gain, "x0-zero", self.g2w2, "optimal", (time.perf_counter() - t0) * 1e3, None,
-                             detail="x0 = 0: F not determined by the objective; rest gain used")
+            return LmiResult(self.rest_gain, GainPath.REST, self.g2w2, "optimal", (time.perf_counter() - t0) * 1e3,
+                             None, detail="x0 = 0: F not determined by the objective; rest gain used")
         r = self._sdp(x0)
         name = self.config.backend
         if r.v is None:
-            return LmiResult(self.last_gain, "last-gain", None, r.status, (time.perf_counter() - t0) * 1e3, name,
+            return LmiResult(self.last_gain, GainPath.LAST_GAIN, None, r.status, (time.perf_counter() - t0) * 1e3, name,
                              r.iterations, r.detail)
         form = self.formulation
         a2, q, y, f = form.physical(*form.unpack(r.v))
         if not np.all(np.isfinite(f)):
-            return LmiResult(self.last_gain, "last-gain", None, "failed", (time.perf_counter() - t0) * 1e3, name,
+            return LmiResult(self.last_gain, GainPath.LAST_GAIN, None, "failed", (time.perf_counter() - t0) * 1e3, name,
                              r.iterations, "non-finite gain from the SDP")
         detail = r.detail
         fp = self.polish(a2, q)
@@ -252,7 +259,8 @@ class LmiMpcSolver:
             f, y = fp, fp @ q
             detail = (detail + "; " if detail else "") + "gain polished"
         self.last_gain = f
-        return LmiResult(f, "sdp", a2, r.status, (time.perf_counter() - t0) * 1e3, name, r.iterations, detail, q, y)
+        ms = (time.perf_counter() - t0) * 1e3
+        return LmiResult(f, GainPath.SDP, a2, r.status, ms, name, r.iterations, detail, q, y)
 
     def polish(self, alpha2: float, q: Matrix) -> Matrix | None:
         """The best gain for the solver's P = alpha^2 Q^-1, if it keeps (19)-(20); else None.

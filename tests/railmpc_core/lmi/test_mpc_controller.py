@@ -53,7 +53,7 @@ def test_force_limit_holds_on_a_cosine_dip_where_the_unconstrained_controller_ex
     limited = MpcController(params, MpcConfig(u_max=u_max))
     run = simulate(limited, model, track, "step")
     assert limited.path_counts["sdp"] > 50
-    assert limited.path_counts["last-gain"] == 0
+    assert limited.path_counts["last_gain"] == 0
     assert np.abs(run.forces).max() <= u_max
     # ... and it still controls: the body acceleration stays comparable to the unconstrained run
     acc = slice(10, 13)
@@ -69,22 +69,3 @@ def test_cli_options_make_a_config(params):
     assert ctrl.config.u_max == 60e3 and ctrl.config.defl_max == 0.06
     with pytest.raises(ConfigError, match="gamma2"):
         mpc_from_args(params, parser.parse_args(["--gamma2", "-3"]))
-
-
-def test_realtime_controller_never_blocks_and_reports_paths(params, model):
-    """realtime=True: the step returns while the child process solves; paths are counted."""
-    import time
-
-    ctrl = MpcController(params, MpcConfig(u_max=60e3), realtime=True)
-    try:
-        track = cosine_feature_track(params, 0.12, depth=0.1, wavelength=5.0, start=0.02)
-        t = time.perf_counter()
-        run = simulate(ctrl, model, track, "step")
-        elapsed = time.perf_counter() - t
-        # synchronously, the ~100 binding samples of this track take > 100 x 20 ms; here the loop only hands
-        # states over and picks results up
-        assert elapsed < 1.5
-        assert ctrl.path_counts["certificate"] > 0 and ctrl.path_counts["rest"] + ctrl.path_counts["sdp-async"] > 0
-        assert np.all(np.isfinite(run.forces))
-    finally:
-        ctrl.close()

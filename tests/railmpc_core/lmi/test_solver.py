@@ -89,7 +89,7 @@ def test_x0_zero_is_handled_explicitly(constrained, unconstrained_solver, model,
     assert r.path == "certificate" and r.alpha2 == pytest.approx(unconstrained_solver.g2w2)
     s = LmiMpcSolver(model, LmiConfig(use_certificate=False), w_variance=w_variance)
     r = s.solve(np.zeros(10))
-    assert r.path == "x0-zero" and np.all(np.isfinite(r.F))
+    assert r.path == "rest" and np.all(np.isfinite(r.F))
     np.testing.assert_array_equal(r.F, s.rest_gain)
 
 
@@ -144,14 +144,14 @@ def test_solver_failure_keeps_the_last_valid_gain(constrained, state_cov, outcom
         r = s.solve(big * 1.01)
     finally:
         s._backend = real
-    assert r.path == "last-gain" and r.status == status and r.alpha2 is None
+    assert r.path == "last_gain" and r.status == status and r.alpha2 is None
     np.testing.assert_array_equal(r.F, good.F)
 
 
 def test_timeout_is_reported(model, w_variance, state_cov):
     s = LmiMpcSolver(model, LmiConfig(u_max=60e3, time_limit_s=1e-6), w_variance=w_variance)
     r = s.solve(draw_states(state_cov, 1, seed=5, scale=2.0)[0])
-    assert r.path == "last-gain" and r.status == "timeout"
+    assert r.path == "last_gain" and r.status == "timeout"
     np.testing.assert_array_equal(r.F, s.rest_gain)
 
 
@@ -159,6 +159,6 @@ def test_infeasible_state_is_reported_and_the_last_gain_kept(constrained, state_
     s = constrained
     s.reset()
     r = s.solve(draw_states(state_cov, 1, seed=8, scale=6.0)[0])
-    assert r.path == "last-gain" and r.status == "infeasible", r
+    assert r.path == "last_gain" and r.status == "infeasible", r
     assert "phase 1" in r.detail  # certified: the dual bound of min t s.t. F(v) + t I >= 0 is > 0
     np.testing.assert_array_equal(r.F, s.rest_gain)

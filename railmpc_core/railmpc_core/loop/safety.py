@@ -1,6 +1,8 @@
 """The safety layer every actuator driver sits behind: clamp, slew-rate limit, watchdog, latched e-stop.
 
-`SafeActuator.command(stamp_ns, forces)` is the only way the controller node reaches a driver:
+`SafeActuator.command(stamp_ns, forces)` is the only way the controller node reaches an actuator driver
+(any object with the `ForceSink` methods; the controller node's drivers derive from
+controller_node.drivers.base.ActuatorDriver):
 
 1. a command that is not two finite numbers is refused (counted; zero force is written instead);
 2. while the emergency stop is latched, zero force is written whatever was asked;
@@ -25,15 +27,25 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
-from railmpc_core.arrays import Vector
 
-from controller_node.drivers.base import ActuatorDriver
+from railmpc_core.arrays import Vector
+from railmpc_core.loop.samples import NS_PER_S
 
 SAFETY_STAMP = -1  # the stamp passed to write_forces for a safety zero (watchdog, e-stop)
 ZERO = np.zeros(2)
+
+
+class ForceSink(Protocol):
+    """What the safety layer needs of an actuator driver (the life cycle is the driver's own)."""
+
+    def activate(self) -> None: ...
+    def write_forces(self, stamp_ns: int, forces: Vector) -> None: ...
+    def emergency_stop(self) -> None: ...
+    def release_estop(self) -> None: ...
+    def deactivate(self) -> None: ...
 
 
 @dataclass
@@ -52,7 +64,7 @@ class SafetyLimits:
 class SafeActuator:
     def __init__(
         self,
-        driver: ActuatorDriver,
+        driver: ForceSink,
         limits: SafetyLimits,
         logger: Any = None,
         clock: Callable[[], float] = time.monotonic,
@@ -61,7 +73,7 @@ class SafeActuator:
     ) -> None:
         """dt: the sample period (s), the slew gap when there is no previous command to measure from."""
         limits.check()
-        self.dt_ns = int(round(dt * 1e9))
+        self.dt_ns = int(round(dt * NS_PER_S))
         # False in lock-step: the lock-step sim never applies a safety zero (it waits for the step's command),
         # so the slew reference stays the last command and the data do not depend on wall time.
         self.safety_zero_applied = safety_zero_applied
@@ -136,7 +148,7 @@ class SafeActuator:
             self.counters["clamped"] += 1
         gap_ns = self.dt_ns if self.prev_stamp is None else stamp_ns - self.prev_stamp
         if gap_ns > 0:
-            step = lim.max_slew_rate * gap_ns * 1e-9
+            step = lim.max_slew_rate * gap_ns * 1e-9  # N; gap in ns
             delta = out - self.prev_out
             if np.abs(delta).max() > step:
                 out = self.prev_out + np.clip(delta, -step, step)

@@ -1,0 +1,108 @@
+"""The controller node's parameters, and the controller they build (the core's, as `railmpc simulate` does).
+
+The MPC's defaults are the core's (railmpc_core.lmi); a constraint of 0 is off. In lock-step the MPC is
+railmpc_core.controllers.mpc.MpcController (the LMI solved inline every step, so the graph equals the core
+to the bit); in real time railmpc_core.controllers.mpc_realtime.RealtimeMpcController (the SDP in a
+process of its own).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
+from railmpc_core.controllers.mpc_realtime import DEFAULT_MAX_GAIN_AGE
+from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
+from railmpc_core.lmi.backends import BACKENDS
+from railmpc_core.lmi.solver import DEFAULT_BACKEND, DEFAULT_WBAR, LmiConfig
+from railmpc_core.lmi.weights import DEFAULT_GAMMA2, DEFAULT_Q1, DEFAULT_Q2, DEFAULT_R1
+from railmpc_core.loop.handshake import MODES
+from railmpc_core.loop.safety import SafetyLimits
+from railmpc_core.params import VehicleParams
+from railmpc_msgs_py.params import ParamSpec
+from railmpc_msgs_py.runtime import AFFINITY_PARAM, CPU_LATENCY_PARAM, PRIORITY_PARAM
+
+NODE_NAME = "controller"
+LIMITS = SafetyLimits()
+SAFETY_PARAMS = ("max_force", "max_slew_rate", "watchdog_timeout")
+MPC_PARAMS = (
+    ParamSpec("mpc_gamma2", DEFAULT_GAMMA2, "LMI-MPC H-infinity level gamma^2", read_only=True, low=1e-6, high=1e12),
+    ParamSpec("mpc_q1", DEFAULT_Q1, "weight on body accelerations, (m/s^2)^-2", True, low=0.0, high=1e12),
+    ParamSpec("mpc_q2", DEFAULT_Q2, "weight on secondary deflections, m^-2", read_only=True, low=0.0, high=1e12),
+    ParamSpec("mpc_r1", DEFAULT_R1, "weight on actuator forces, N^-2", read_only=True, low=0.0, high=1e6),
+    ParamSpec("mpc_wbar", DEFAULT_WBAR, "disturbance bound ||w||_2, m/s", read_only=True, low=1e-9, high=1e3),
+    ParamSpec("mpc_u_max", 0.0, "force constraint per actuator, N (0: off)", read_only=True, low=0.0, high=1e7),
+    ParamSpec("mpc_defl_max", 0.0, "secondary deflection constraint, m (0: off)", read_only=True, low=0.0, high=1.0),
+    ParamSpec(
+        "mpc_backend",
+        DEFAULT_BACKEND,
+        "SDP backend: those that pass the accuracy tests (railmpc_core.lmi.backends.BACKENDS)",
+        read_only=True,
+        choices=BACKENDS,
+    ),
+    ParamSpec(
+        "mpc_max_gain_age",
+        DEFAULT_MAX_GAIN_AGE,
+        "realtime: an SDP gain is fresh for this many samples",
+        True,
+        1,
+        100000,
+    ),
+)
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
+    ParamSpec("controller", "skyhook", "controller: passive | skyhook | mpc", read_only=True, choices=CONTROLLER_NAMES),
+    ParamSpec(
+        "mode", "lockstep", "lockstep or realtime (the MPC solves out of process in realtime)", True, choices=MODES
+    ),
+    ParamSpec("skyhook_gain", DEFAULT_GAIN, "skyhook damping per end, N s/m", read_only=True, low=0.0, high=1e7),
+    ParamSpec(
+        "skyhook_corner_hz",
+        DEFAULT_CORNER,
+        "practical skyhook corner, Hz (0: ideal)",
+        read_only=True,
+        low=0.0,
+        high=100.0,
+    ),
+    ParamSpec("driver", "topic", "actuator driver (entry point in railmpc.actuator_drivers)", read_only=True),
+    ParamSpec("max_force", LIMITS.max_force, "force clamp per actuator, N", low=1.0, high=1e6),
+    ParamSpec("max_slew_rate", LIMITS.max_slew_rate, "force slew-rate limit, N/s", low=1.0, high=1e12),
+    ParamSpec(
+        "watchdog_timeout",
+        LIMITS.watchdog_timeout,
+        "zero force after this long without a command, s",
+        low=0.001,
+        high=1.0,
+    ),
+    PRIORITY_PARAM,
+    CPU_LATENCY_PARAM,
+    AFFINITY_PARAM,
+    ParamSpec("diagnostics_period", 1.0, "period of /diagnostics, s", read_only=True, low=0.05, high=60.0),
+)
+PARAMS = PARAMS + MPC_PARAMS
+
+
+def mpc_config(p: dict[str, Any]) -> LmiConfig:
+    """The LMI-MPC configuration from the mpc_* parameters (0 = constraint off)."""
+    cfg = LmiConfig(
+        gamma2=float(p["mpc_gamma2"]),
+        q1=float(p["mpc_q1"]),
+        q2=float(p["mpc_q2"]),
+        r1=float(p["mpc_r1"]),
+        wbar=float(p["mpc_wbar"]),
+        u_max=float(p["mpc_u_max"]) or None,
+        defl_max=float(p["mpc_defl_max"]) or None,
+        backend=str(p["mpc_backend"]),
+    )
+    return cfg.validated(f"node '{NODE_NAME}' mpc_* parameters")
+
+
+def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
+    """The controller the parameters name; in real time the MPC's SDP runs in a process of its own."""
+    if p["controller"] == "mpc" and p["mode"] == "realtime":
+        from railmpc_core.controllers.mpc_realtime import RealtimeMpcController
+
+        return RealtimeMpcController(vehicle, mpc_config(p), int(p["mpc_max_gain_age"]), f"node '{NODE_NAME}'")
+    options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p))
+    return make_controller(p["controller"], vehicle, options)

@@ -1,0 +1,89 @@
+"""The controller side's per-sample logic: a measurement in, the safe force out, everything counted.
+
+For each measurement m[k] (stamp t_k, already decoded): the stamp must be on the sample grid and not
+older than the newest one; a repeated stamp (the lock-step sim re-asking) re-sends the command already
+computed for it, so the controller is stepped exactly once per sample. Otherwise u[k] =
+controller.step(m[k]) goes through the safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew,
+watchdog, latched e-stop) to the driver. `values()` gives the diagnostics: the gain path of the last
+step and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age, step time, deadline
+misses, and the safety layer's counters.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+from railmpc_core.arrays import Vector
+from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.gain_path import GainPath
+from railmpc_core.loop.safety import SafeActuator
+from railmpc_core.loop.samples import SampleClock, StampGuard
+
+
+@runtime_checkable
+class ReportsGainPath(Protocol):
+    """A controller that says which rule produced its last force (the LMI-MPCs)."""
+
+    last_path: GainPath | None
+    gain_age: int
+    path_counts: Counter[GainPath]
+
+
+class ControlLoop:
+    """See the module docstring. `period` (s) is the deadline of one step (the sample time)."""
+
+    def __init__(self, controller: Controller, safety: SafeActuator, clock: SampleClock, period: float,
+                 source: str, timer: Callable[[], float] = time.perf_counter) -> None:
+        self.controller, self.safety, self.clock, self.period = controller, safety, clock, period
+        self.source, self.timer = source, timer
+        self.guard = StampGuard(source)
+        self.reporter = controller if isinstance(controller, ReportsGainPath) else None
+        self.linear_steps: Counter[GainPath] = Counter()
+        self.steps = 0
+        self.deadline_misses = 0
+        self.step_last = self.step_max = self.step_sum = 0.0
+
+    def on_measurement(self, stamp_ns: int, m: Vector) -> Vector | None:
+        """The force written for m[k] (stamp t_k, N), None if nothing was; InputError when the stamp is off
+        the grid or older than the newest."""
+        self.clock.step(stamp_ns, self.source)
+        if self.guard.check(stamp_ns):  # a repeat: the cached command again
+            cached = self.safety.cached
+            return self.safety.command(stamp_ns, cached[1]) if cached is not None and cached[0] == stamp_ns else None
+        t0 = self.timer()
+        u = self.safety.command(stamp_ns, self.controller.step(m))
+        self.steps += 1
+        if self.reporter is None:
+            self.linear_steps[GainPath.LINEAR] += 1
+        elapsed = self.timer() - t0
+        self.step_last, self.step_max = elapsed, max(self.step_max, elapsed)
+        self.step_sum += elapsed
+        if elapsed > self.period:
+            self.deadline_misses += 1
+        return u
+
+    @property
+    def path(self) -> str:
+        """The path of the last step's force ("none" before the first)."""
+        if self.reporter is None:
+            return str(GainPath.LINEAR) if self.steps else "none"
+        last = self.reporter.last_path
+        return "none" if last is None else str(last)
+
+    def values(self) -> dict[str, object]:
+        counts = self.linear_steps if self.reporter is None else self.reporter.path_counts
+        return {
+            "controller": self.controller.name,
+            "steps": self.steps,
+            "path": self.path,
+            "solve_time_ms": 1e3 * self.step_last,
+            "solve_time_max_ms": 1e3 * self.step_max,
+            "solve_time_mean_ms": 1e3 * self.step_sum / max(self.steps, 1),
+            "gain_age": 0 if self.reporter is None else self.reporter.gain_age,
+            **{f"path_{p}": n for p, n in sorted(counts.items())},
+            "deadline_misses": self.deadline_misses,
+            **self.safety.values(),
+        }

@@ -1,0 +1,82 @@
+"""The real-time plant side (RealtimeTicker) without DDS: which command each tick applies, what counts as
+late, the actuator-side command timeout, the bounded hold of a missing track sample, and latency."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from railmpc_core.loop.realtime import RealtimeLimits, RealtimeTicker
+
+from .conftest import FakeClock, plant_run
+
+DT, DT_NS = 0.001, 1_000_000
+
+
+def ticker(clock: FakeClock, duration: float = 0.05, **limits: float) -> RealtimeTicker:
+    t = RealtimeTicker(plant_run("realtime", duration, clock), RealtimeLimits(**limits), announce_every=4)  # type: ignore[arg-type]
+    for k in range(t.run.n):
+        t.on_track(k * DT_NS, np.full(2, 0.01 * k))
+    return t
+
+
+def test_each_tick_applies_the_command_answering_the_previous_measurement(clock: FakeClock) -> None:
+    t = ticker(clock)
+    m0 = t.start(clock())
+    clock.advance(0.0002)
+    t.on_command(m0.stamp_ns, np.array([5.0, 6.0]), False, clock())
+    assert t.run.latency[0] == pytest.approx(0.0002)
+    clock.advance(0.0008)
+    assert t.time_left(clock()) == 0.0
+    m1 = t.tick(clock())
+    assert m1 is not None and m1.k == 1
+    np.testing.assert_array_equal(t.run.u_rec[0], [5.0, 6.0])
+    np.testing.assert_array_equal(t.run.w_rec[0], [0.0, 0.0])
+    assert t.run.counters.late_commands == 0
+
+
+def test_an_older_command_is_applied_but_late_and_a_stale_one_gives_zero_force(clock: FakeClock) -> None:
+    t = ticker(clock, command_timeout=0.01)
+    t.start(clock())
+    t.on_command(0, np.array([1.0, 1.0]), False, clock())
+    clock.advance(DT)
+    t.tick(clock())  # sample 0: answered in time
+    clock.advance(DT)
+    t.tick(clock())  # sample 1: the newest command answers m[0]: applied, late
+    np.testing.assert_array_equal(t.run.u_rec[1], [1.0, 1.0])
+    assert t.run.counters.late_commands == 1
+    clock.advance(0.02)
+    t.tick(clock())  # 22 ms after it arrived: the actuator-side watchdog gives zero force
+    assert not t.run.u_rec[2].any() and t.run.counters.command_timeouts == 1
+
+
+def test_a_late_command_after_the_sim_itself_ran_behind_is_counted_apart(clock: FakeClock) -> None:
+    t = ticker(clock)
+    t.start(clock())
+    t.on_command(0, np.zeros(2), False, clock())
+    clock.advance(0.005)  # the sim stalled: m[1] goes out 4 ms after its deadline
+    assert t.time_left(clock()) == 0.0 and t.run.counters.sim_overruns == 1
+    t.tick(clock())
+    clock.advance(0.0001)
+    t.tick(clock())  # sample 1's command did not come: late, and m[1] itself went out late
+    c = t.run.counters
+    assert c.late_commands == c.late_commands_sim_behind == 1
+
+
+def test_a_missing_track_sample_is_held_for_at_most_track_hold_samples_then_the_run_fails(clock: FakeClock) -> None:
+    t = RealtimeTicker(plant_run("realtime", 0.05, clock), RealtimeLimits(track_hold=3), announce_every=4)
+    t.on_track(0, np.array([0.2, 0.1]))
+    t.start(clock())
+    for k in range(4):
+        assert t.tick(clock()) is not None, f"sample {k}"
+    np.testing.assert_array_equal(t.run.w_rec[3], [0.2, 0.1])
+    assert t.run.counters.late_track == 3
+    assert t.tick(clock()) is None and t.run.finished
+    assert t.run.fault == "no track sample for step 4: held the last one for 3 samples (the track node stalled or died)"
+
+
+def test_the_run_ends_after_its_last_sample(clock: FakeClock) -> None:
+    t = ticker(clock, duration=0.003)
+    t.start(clock())
+    outputs = [t.tick(clock()) for _ in range(3)]
+    assert [o.k if o else None for o in outputs] == [1, 2, None]
+    assert t.run.finished and t.run.fault is None and t.run.k == 3
