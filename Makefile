@@ -1,10 +1,12 @@
-# railmpc: `make demo` runs the main job, `make test` the whole suite. Both set up .venv first.
+# railmpc: `make demo` runs the graph for passive, skyhook and MPC, recorded and analysed; `make test` the
+# whole suite. Both set up .venv first.
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# Every process we start keeps DDS discovery on this machine, in a domain of its own (DESIGN.md §3).
+# Every process we start keeps DDS discovery on this machine, in a domain of its own
+# (docs/architecture.md, "DDS discovery stays on this machine").
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 77
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)

@@ -4,7 +4,7 @@
     .venv/bin/python bench/bench_graph.py --quick            # lock-step 1 x 5 s, real time 10 s
     .venv/bin/python bench/bench_graph.py --json
 
-Targets (issue 4): lock-step steps per second with the MPC controller >= 1000 (at least real time);
+Targets: lock-step steps per second with the MPC controller >= 1000 (at least real time);
 real time at 1 kHz for 60 s: share of steps whose command came late <= 0.1 %, sensor-to-command
 latency p99 <= 1 ms. Real time runs with SCHED_FIFO priority --priority (0: normal scheduling) and the
 PM QoS request --cpu-latency-us (railmpc_msgs_py.runtime.RealtimeTuning). Each run uses its own ROS

@@ -1,6 +1,6 @@
 """Benchmark of `railmpc simulate`: steps per second on 100 s at 1 kHz, passive and skyhook, both engines.
 
-Run: .venv/bin/python bench/bench_simulate.py [--json]. Target (issue 2): >= 200 000 steps/s.
+Run: .venv/bin/python bench/bench_simulate.py [--json]. Target: >= 200 000 steps/s.
 Each figure is the best of REPEATS runs (the machine is shared); the step engine is the per-sample loop
 the ROS nodes run, shown for comparison.
 """

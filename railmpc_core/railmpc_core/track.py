@@ -1,6 +1,6 @@
 """Track input: wheel-rail vertical velocities at the leading and trailing bogie, sampled at dt.
 
-Random track (reference/vehicle.md): vertical irregularity with one-sided spatial displacement PSD
+Random track (docs/vehicle.md, "Track input"): vertical irregularity with one-sided spatial displacement PSD
 S(n) = Ar/n^2 (n in cycles/m). At speed V the vertical velocity is white with intensity
 W = 2 pi^2 Ar V (m^2/s), so each velocity sample held over dt has variance W/dt.
 

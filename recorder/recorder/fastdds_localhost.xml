@@ -5,8 +5,8 @@
   A larger shared-memory port queue (Fast DDS default: 512 messages, ~70 ms of the graph's traffic) lets
   the recorder ride out scheduling stalls of a loaded machine without dropping samples. The transports are
   otherwise Fast DDS's built-in pair (SHM + UDPv4), so ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST keeps
-  discovery on this machine exactly as without the profile. (Binding UDP to 127.0.0.1 was tried: the
-  recorder then missed whole participants in 3 of 8 runs, since they announce only non-loopback addresses.)
+  discovery on this machine exactly as without the profile. UDP is not bound to 127.0.0.1: the recorder
+  then misses whole participants (in 3 of 8 runs measured), since they announce only non-loopback addresses.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

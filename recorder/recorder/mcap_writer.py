@@ -1,6 +1,6 @@
 """An MCAP writer that produces files as rosbag2's MCAP storage plugin does (ROS 2 Jazzy), fed with raw CDR.
 
-What a file holds, in order (DESIGN.md §3):
+What a file holds, in order (docs/architecture.md, "MCAP as rosbag2 writes it"; docs/recorder.md, "File format"):
 
 - Header: profile `ros2`.
 - Metadata `railmpc` (our own, written first so it survives a crash): the run configuration.

@@ -14,8 +14,8 @@ def default_mapping() -> dict:
     return yaml.safe_load(text)
 
 
-def test_default_set_is_reference_vehicle_md():
-    # Values from shared/reference/vehicle.md, table "Parameters (default set)".
+def test_default_set_is_docs_vehicle_md():
+    # Values from docs/vehicle.md, table "Parameters".
     p = load_params()
     assert (p.body_mass, p.body_pitch_inertia, p.bogie_mass, p.half_bogie_spacing) == (38000.0, 2.31e6, 2500.0, 9.5)
     assert (p.airspring_bag_stiffness, p.airspring_reservoir_stiffness) == (1.016e6, 0.508e6)
@@ -30,7 +30,7 @@ def test_every_default_value_has_unit_and_source():
 
 
 def test_parallel_airspring_matches_reference_conversion():
-    # reference/vehicle.md: Ks = 0.3387e6 N/m, Kr = 0.6773e6 N/m, Cs = 28.49e3 N s/m.
+    # docs/vehicle.md, "Airspring": Ks = 0.3387e6 N/m, Kr = 0.6773e6 N/m, Cs = 28.49e3 N s/m.
     p = load_params()
     assert p.secondary_stiffness == pytest.approx(0.3387e6, rel=2e-4)
     assert p.relaxation_stiffness == pytest.approx(0.6773e6, rel=2e-4)

@@ -5,9 +5,9 @@ from railmpc_core.controllers.factory import ControllerOptions, make_controller
 from railmpc_core.params import load_params
 from railmpc_core.predict import predict_rms
 
-# Paper Table 1 (Orukpe et al. 2008), quoted in shared/reference/vehicle.md: %g and mm.
+# Paper Table 1 (Orukpe et al. 2008), quoted in docs/vehicle.md, "What the model reproduces": %g and mm.
 PAPER_TABLE_1 = {"leading": 2.66, "centre": 1.66, "trailing": 3.41, "defl_leading": 7.78, "defl_trailing": 11.00}
-# shared/reference/vehicle.md, "Ideal skyhook" table, c = 80 kN s/m per end.
+# docs/vehicle.md, "Ideal skyhook" table, c = 80 kN s/m per end.
 REFERENCE_SKYHOOK_80 = {
     "acc_pctg": {"centre": 1.09, "leading": 1.94, "trailing": 1.97},
     "defl_mm": {"leading": 6.9, "trailing": 7.0},
@@ -30,7 +30,7 @@ def test_passive_within_4_percent_of_paper_table_1():
 
 
 def test_passive_matches_the_exact_reference_with_delay():
-    # reference/vehicle.md "exact (Lyapunov with delay)": 2.68 / 1.65 / 3.41 %g, 7.81 / 11.35 mm (3 digits).
+    # docs/vehicle.md, "What the model reproduces", exact row: 2.68 / 1.65 / 3.41 %g, 7.81 / 11.35 mm (3 digits).
     r = predicted("passive")
     assert [round(r["acc_pctg"][k], 2) for k in ("leading", "centre", "trailing")] == [2.68, 1.65, 3.41]
     assert [round(r["defl_mm"][k], 2) for k in ("leading", "trailing")] == [7.81, 11.35]
@@ -38,7 +38,7 @@ def test_passive_matches_the_exact_reference_with_delay():
 
 @pytest.mark.parametrize(
     "gain, acc, defl, force",
-    [  # reference/vehicle.md ideal skyhook table
+    [  # docs/vehicle.md, "Ideal skyhook" table
         (40e3, (1.21, 2.17, 2.32), (6.6, 7.1), (1.13, 1.33)),
         (80e3, (1.09, 1.94, 1.97), (6.9, 7.0), (1.82, 1.99)),
         (120e3, (1.02, 1.79, 1.80), (7.6, 7.6), (2.34, 2.47)),

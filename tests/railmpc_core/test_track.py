@@ -17,7 +17,7 @@ from railmpc_core.track import (
 
 
 def test_white_noise_intensity_is_reference_value():
-    # reference/vehicle.md: W = 2 pi^2 Ar V = 2.714e-4 m^2/s, one-sided velocity PSD (2 pi)^2 Ar V = 5.43e-4.
+    # docs/vehicle.md, "Track input": W = 2 pi^2 Ar V = 2.714e-4 m^2/s, one-sided velocity PSD (2 pi)^2 Ar V = 5.43e-4.
     p = load_params()
     assert white_noise_intensity(p) == pytest.approx(2.714e-4, rel=1e-3)
     assert 2 * white_noise_intensity(p) == pytest.approx(5.43e-4, rel=1e-3)
@@ -26,7 +26,7 @@ def test_white_noise_intensity_is_reference_value():
 def test_sample_variance_is_w_over_dt():
     p = load_params()
     track = random_track(p, 1000.0, seed=3)  # 1e6 samples: relative std of the variance sqrt(2/n) = 0.14 %
-    expected = white_noise_intensity(p) / p.sample_time  # reference/vehicle.md: std 0.52 m/s
+    expected = white_noise_intensity(p) / p.sample_time  # docs/vehicle.md, "Track input": std 0.52 m/s
     assert math.sqrt(expected) == pytest.approx(0.52, abs=0.005)
     assert np.var(track.leading) == pytest.approx(expected, rel=0.01)
     assert abs(np.mean(track.leading)) < 4 * math.sqrt(expected / len(track))

@@ -1,4 +1,4 @@
-"""The vehicle matrices against the equations of reference/vehicle.md, term by term."""
+"""The vehicle matrices against the equations of docs/vehicle.md ("Equations"), term by term."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-# Default side-view vehicle (reference/vehicle.md). SI units; every value with its unit and provenance.
+# Default side-view vehicle (docs/vehicle.md, "Parameters"). SI units; every value with its unit and provenance.
 # Source of the physical set: the Loughborough standard vertical vehicle, public MATLAB reproduction of
 # Jiang, Matamoros-Sanchez, Goodall, Smith, Vehicle System Dynamics 50 (2012) ("LSVV" below).
 # The airspring is given in its series form (Ksz, Krz, Crz) as LSVV gives it; the model converts it

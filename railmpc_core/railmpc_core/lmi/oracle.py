@@ -9,7 +9,7 @@ B = [B2 B1], R = blkdiag(Dzu'Dzu, -gamma^2 I), S = Cz'[Dzu 0], and solve the DAR
 the central gain F. X is admissible iff X >= 0, gamma^2 I - B1'XB1 > 0 and A + B2 F + B1 Fw is Schur.
 Then X is the smallest P of the bounded-real inequality K(P, F) <= 0 (paper eq. 14, 18), so without
 the constraints (19)-(20) the LMI optimum at any x0 is P = X, F = this F, alpha^2 = x0'Xx0 + gamma^2 wbar^2
-(DESIGN.md §3).
+(docs/architecture.md, "The LMI numerics").
 """
 
 from __future__ import annotations

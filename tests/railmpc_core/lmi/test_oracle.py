@@ -70,7 +70,7 @@ def test_a_perturbed_gain_needs_a_larger_p(model):
 
 @pytest.mark.parametrize("q2, lo, hi", [(1 / 0.01**2, 820.0, 880.0 * 1.01), (1 / 0.02**2, 490.0, 510.0)])
 def test_minimal_gamma2_matches_the_recorded_values(model, q2, lo, hi):
-    """DESIGN.md §3 (measured on this model): minimal feasible gamma^2 ~820-880 (q2 = 1e4) and ~500 (q2 = 2500)."""
+    """docs/architecture.md, "The LMI numerics": minimal feasible gamma^2 ~820-880 (q2 = 1e4), ~500 (q2 = 2500)."""
     perf = performance_output(model, Weights(q1=DEFAULT_Q1, q2=q2, r1=1e-8))
     g2 = min_feasible_gamma2(model, perf, lo=100.0, hi=1e4, rel_tol=1e-3)
     assert lo <= g2 <= hi
