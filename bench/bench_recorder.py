@@ -192,7 +192,7 @@ def bench_graph(
 def up_trial(mode: str, domain: int, duration: float, record: bool) -> dict[str, object]:
     """One `railmpc up --controller skyhook` run, recorded or not: steps/s and, when recorded, per topic the
     first recorded sample and the samples missing after it."""
-    from recorder.analyse import decode_messages, read_log
+    from recorder.analyse import decode_messages, read_log, stamp_ns
     from recorder.control import start_recorder
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain))
@@ -211,12 +211,7 @@ def up_trial(mode: str, domain: int, duration: float, record: bool) -> dict[str,
         if result is not None:
             contents = read_log(result.path)
             for topic in ("/railmpc/vehicle", "/railmpc/actuator", "/railmpc/track"):
-                ks = sorted(
-                    {
-                        (m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) // 10**6
-                        for _, m in decode_messages(contents, topic)
-                    }
-                )
+                ks = sorted({stamp_ns(m) // 10**6 for _, m in decode_messages(contents, topic)})
                 missing = sum(b - a - 1 for a, b in zip(ks, ks[1:], strict=False))
                 out[topic] = {"first_k": ks[0] if ks else None, "missing_after_first": missing}
             out["published_by_nodes"] = {

@@ -78,6 +78,7 @@ one stamp). So a lost best-effort sample costs RESEND_PERIOD of wall time, never
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray as DiagnosticArray  # re-exported: the contract's types
+from railmpc_core.graph import MODES as MODES  # re-exported: lockstep, realtime (defined without ROS)
 from railmpc_core.vehicle import OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -116,7 +117,6 @@ VEHICLE_CHANNELS = tuple(f"state/{n}" for n in STATE_NAMES) + tuple(f"sensor/{n}
 CHANNEL_UNITS = tuple(STATE_UNITS) + ("m/s^2", "m/s^2", "m/s^2", "m", "m")
 assert len(VEHICLE_CHANNELS) == len(set(VEHICLE_CHANNELS)) == len(CHANNEL_UNITS) == 15
 
-MODES = ("lockstep", "realtime")
 SAFETY_FRAME = "safety"  # header.frame_id of a zero commanded by the safety layer (watchdog, e-stop)
 
 # ---- QoS -----------------------------------------------------------------------------------------

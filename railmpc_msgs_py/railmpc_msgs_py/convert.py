@@ -19,6 +19,8 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from railmpc_core.arrays import Vector
+from railmpc_core.graph import NS_PER_S as NS_PER_S  # re-exported: the stamps' time base
+from railmpc_core.graph import from_ns, to_ns
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
@@ -35,8 +37,6 @@ from railmpc_msgs_py.contract import (
     VEHICLE_CHANNELS,
     VEHICLE_TOPIC,
 )
-
-NS_PER_S = 1_000_000_000
 
 # The kinds of fault a message can have; diagnostics count rejections under these names.
 KINDS = ("type", "names", "length", "non_finite", "stamp", "out_of_order", "stale")
@@ -62,7 +62,7 @@ class MessageError(ValueError):
 
 def time_to_ns(stamp: Time, source: str = "stamp") -> int:
     """builtin_interfaces/Time to integer nanoseconds (must be >= 0)."""
-    ns = int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+    ns: int = to_ns(stamp.sec, stamp.nanosec)
     if stamp.sec < 0 or stamp.nanosec >= NS_PER_S:
         raise MessageError(source, "stamp", f"stamp {stamp.sec} s + {stamp.nanosec} ns is not a valid time")
     return ns
@@ -71,7 +71,8 @@ def time_to_ns(stamp: Time, source: str = "stamp") -> int:
 def ns_to_time(ns: int) -> Time:
     if ns < 0:
         raise MessageError("stamp", "stamp", f"stamp {ns} ns is negative")
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    sec, nanosec = from_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 @dataclass(frozen=True)

@@ -35,10 +35,10 @@ from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from railmpc_core.arrays import Vector
+from railmpc_core.graph import NS_PER_S, to_ns
 from railmpc_core.measurement import N_MEASUREMENTS
 from railmpc_core.report import DEFAULT_BATCHES, RmsResult, format_table, rms_of_run
 
-NS_PER_S = 1_000_000_000
 DEFAULT_SKIP = 5.0  # s, as `railmpc simulate`
 USAGE_ERROR = 2
 ROLES = ("vehicle", "actuator", "suspension")
@@ -168,7 +168,8 @@ def topic_roles(contents: LogContents, overrides: dict[str, str | None]) -> dict
 
 def stamp_ns(msg: Any) -> int:
     """The header stamp of a decoded message, in integer ns."""
-    return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
+    ns: int = to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
+    return ns
 
 
 @dataclass

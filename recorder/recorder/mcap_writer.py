@@ -47,6 +47,7 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+from railmpc_core.graph import from_ns, to_ns
 
 from recorder.msg_definitions import SCHEMA_ENCODING, MessageDefinitionCache
 
@@ -93,7 +94,7 @@ class OfferedQos:
 
 
 def _duration_yaml(ns: int, indent: str) -> str:
-    sec, nsec = divmod(int(ns), 1_000_000_000)
+    sec, nsec = from_ns(ns)
     return f"\n{indent}  sec: {sec}\n{indent}  nsec: {nsec}"
 
 
@@ -125,7 +126,8 @@ def parse_qos_yaml(text: str) -> list[OfferedQos]:
     def ns(d: object) -> int:
         if not isinstance(d, dict):
             raise ValueError(f"QoS duration {d!r} is not {{sec, nsec}}")
-        return int(d["sec"]) * 1_000_000_000 + int(d["nsec"])
+        value: int = to_ns(d["sec"], d["nsec"])
+        return value
 
     try:
         items = yaml.safe_load(text) or []

@@ -9,7 +9,7 @@ durability its publishers offered when it was recorded (the channel's `offered_q
   the track node's own rule; default topic in this mode is the track topic only.
 
 For a node that wants the recorded input itself (e.g. a track source `replay:RUN.mcap`), use
-`recorded_track(path)`: the stamps and wheel-rail velocities w[k] of the log's track topic, no ROS needed.
+`recorded_track(path)`: the stamps and wheel-rail velocities w[k] of the log's track topic, no ROS graph needed.
 
 Options are checked before any ROS call; a topic not in the log is an error naming the topics it has.
 """
@@ -26,15 +26,12 @@ from typing import Any
 
 import numpy as np
 import yaml
+from railmpc_core.graph import NS_PER_S, to_ns
 
 from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
 from recorder.topics import TopicSpec
 
 USAGE_ERROR = 2
-NS_PER_S = 1_000_000_000
-DEFAULT_LOOKAHEAD = 8
-DEFAULT_STEP_TOPIC = "/railmpc/step"
-DEFAULT_TRACK_TOPIC = "/railmpc/track"
 REPLAY_DEPTH = 1000  # publisher history: a slow subscriber of a reliable topic must not lose the replay
 
 
@@ -78,8 +75,13 @@ def replay_plan(contents: LogContents, topics: Sequence[str] | None) -> tuple[li
     return plan, messages
 
 
-def recorded_track(path: str | Path, topic: str = DEFAULT_TRACK_TOPIC) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps ns (n,), w (n, 2) m/s) of a log's track topic, one per stamp in stamp order; no ROS needed."""
+def recorded_track(path: str | Path, topic: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps ns (n,), w (n, 2) m/s) of a log's track topic (default: the contract's), one per stamp in stamp
+    order; no ROS graph needed."""
+    if topic is None:
+        from railmpc_msgs_py import contract as c
+
+        topic = c.TRACK_TOPIC
     contents = read_log(path, topics=[topic])
     samples: dict[int, np.ndarray] = {}
     for _, msg in decode_messages(contents, topic):
@@ -104,7 +106,7 @@ def _stamp_of(contents: LogContents, messages: list[Any]) -> dict[int, int]:
             header = getattr(decoded[id(messages[i])], "header", None)
             if header is None:
                 raise LogError(f"{contents.path}: --lockstep needs stamped messages; {topic} has no header")
-            out[i] = int(header.stamp.sec) * NS_PER_S + int(header.stamp.nanosec)
+            out[i] = to_ns(header.stamp.sec, header.stamp.nanosec)
     return out
 
 
@@ -122,22 +124,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout: messages per topic")
 
 
-def _contract_defaults() -> tuple[str, str, int]:
-    try:
-        from railmpc_msgs_py import contract as c
-
-        return c.STEP_TOPIC, c.TRACK_TOPIC, int(c.LOOKAHEAD)
-    except ImportError:
-        return DEFAULT_STEP_TOPIC, DEFAULT_TRACK_TOPIC, DEFAULT_LOOKAHEAD
-
-
 def run_command(args: argparse.Namespace) -> int:
     if not (args.rate > 0 and np.isfinite(args.rate)):
         sys.stderr.write(f"railmpc replay: error: --rate {args.rate} must be a positive number\n")
         return USAGE_ERROR
-    step_topic, track_topic, lookahead = _contract_defaults()
-    step_topic = args.step_topic or step_topic
-    lookahead = lookahead if args.lookahead is None else args.lookahead
+    try:
+        from railmpc_msgs_py import contract as c
+    except ImportError as exc:  # the contract needs rclpy, and so does publishing
+        sys.stderr.write(f"railmpc replay: error: needs ROS 2 and railmpc_msgs_py (the topic contract): {exc}\n")
+        return USAGE_ERROR
+    track_topic = c.TRACK_TOPIC
+    step_topic = args.step_topic or c.STEP_TOPIC
+    lookahead = c.LOOKAHEAD if args.lookahead is None else args.lookahead
     if lookahead < 0:
         sys.stderr.write(f"railmpc replay: error: --lookahead {lookahead} must be >= 0\n")
         return USAGE_ERROR
@@ -238,7 +236,7 @@ def _publish_lockstep(
     newest: list[int] = [-1]
 
     def on_step(msg: Header) -> None:
-        newest[0] = max(newest[0], int(msg.stamp.sec) * NS_PER_S + int(msg.stamp.nanosec))
+        newest[0] = max(newest[0], to_ns(msg.stamp.sec, msg.stamp.nanosec))
 
     node.create_subscription(Header, step_topic, on_step, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     # Before the first step arrives, publish the first LOOKAHEAD+1 samples (the track node's rule).

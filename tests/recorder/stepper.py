@@ -8,6 +8,7 @@ import sys
 import time
 
 import rclpy
+from railmpc_core.graph import to_ns
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -25,7 +26,7 @@ def main() -> int:
     newest_step = [-1]
 
     def on_track(msg: JointState) -> None:
-        k = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec) // 1_000_000
+        k = to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec) // 1_000_000
         received.append((k, msg.velocity[0]))
         ahead[0] = max(ahead[0], k - newest_step[0])
 
