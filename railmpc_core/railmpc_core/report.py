@@ -18,6 +18,7 @@ from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS
 
 GRAVITY = 9.81  # m/s^2, the %g convention of the paper (100 sigma / 9.81)
 DEFAULT_BATCHES = 20
+DEFAULT_SKIP = 5.0  # s of initial transient left out of a run's RMS (simulate, paper, up, demo, analyse)
 ACC_KEYS = ("centre", "leading", "trailing")  # order of the accelerations in m[k]
 END_KEYS = ("leading", "trailing")
 
@@ -75,6 +76,15 @@ def rms_of_run(controller: str, measurements: Vector, forces: Vector, skip: int 
     defl, ci_defl = rms_with_ci(m[:, DEFLECTIONS])
     force, ci_force = rms_with_ci(u)
     return RmsResult(controller, acc, defl, force, ci_acc, ci_defl, ci_force)
+
+
+def rms_span(skip_s: float, end_s: float | None) -> str:
+    """The sentence printed with every RMS table of a run: the time span the RMS cover and what was skipped,
+    e.g. "RMS over t = 5 .. 60 s (first 5 s skipped)"; `end_s` None: runs of different lengths."""
+    skipped = f"first {skip_s:g} s skipped" if skip_s > 0 else "nothing skipped"
+    if end_s is None:
+        return f"RMS from t = {skip_s:g} s to the end of each run ({skipped})"
+    return f"RMS over t = {skip_s:g} .. {end_s:g} s ({skipped})"
 
 
 def format_table(rows: list[tuple[str, dict[str, Any]]]) -> str:

@@ -37,9 +37,8 @@ from mcap_ros2.decoder import DecoderFactory
 from railmpc_core.arrays import Vector
 from railmpc_core.graph import NS_PER_S, to_ns
 from railmpc_core.measurement import N_MEASUREMENTS
-from railmpc_core.report import DEFAULT_BATCHES, RmsResult, format_table, rms_of_run
+from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_of_run, rms_span
 
-DEFAULT_SKIP = 5.0  # s, as `railmpc simulate`
 USAGE_ERROR = 2
 ROLES = ("vehicle", "actuator", "suspension")
 
@@ -351,6 +350,8 @@ def run_command(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"runs": [data for _, data in rows], "figures": figures}))
     else:
+        ends = {float(run.time[-1] + run.dt) for run in runs}  # where each run's RMS ends
+        print(rms_span(args.skip, ends.pop() if len(ends) == 1 else None))
         print(format_table(rows))
         for f in figures:
             print(f"figure: {f}")

@@ -13,7 +13,7 @@ from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import ControllerOptions, make_controller
 from railmpc_core.controllers.mpc import MpcConfig, MpcController
 from railmpc_core.predict import predict_rms
-from railmpc_core.report import format_table
+from railmpc_core.report import DEFAULT_SKIP, format_table, rms_span
 from railmpc_core.simulate import simulate
 from railmpc_core.track import random_track
 from railmpc_core.vehicle import discrete_model
@@ -58,7 +58,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
             rows.append((f"{label} predicted", pred))
         rows.append((f"{label} simulated", sim))
     header = (f"Paper Table 2 configurations (gamma^2 = {args.gamma2:g}, q1 = 1/0.15^2), random track, "
-              f"seed {args.seed}, {args.duration:g} s ({args.skip:g} s skipped), {args.engine} engine; ± = 95 % CI")
+              f"seed {args.seed}, {args.engine} engine; simulated {rms_span(args.skip, args.duration)}; ± = 95 % CI")
     emit(args, out, f"{header}\n{format_table(rows)}")
     return 0
 
@@ -67,7 +67,7 @@ def register(subparsers: Any) -> None:
     s = subparsers.add_parser("paper", help="the paper's Table 2 MPC rows beside passive and skyhook")
     s.add_argument("--duration", type=finite_float, default=60.0, metavar="S", help="seconds (default: %(default)g)")
     s.add_argument("--seed", type=int, default=1, metavar="N", help="track random seed (default: %(default)s)")
-    s.add_argument("--skip", type=finite_float, default=5.0, metavar="S",
+    s.add_argument("--skip", type=finite_float, default=DEFAULT_SKIP, metavar="S",
                    help="initial transient left out of the RMS, s (default: %(default)g)")
     s.add_argument("--gamma2", type=finite_float, default=1000.0, metavar="G2", help="(default: %(default)g)")
     s.add_argument("--engine", choices=("step", "batch", "auto"), default="step",

@@ -17,12 +17,10 @@ from railmpc_core.cli.common import (
 )
 from railmpc_core.errors import ConfigError
 from railmpc_core.predict import predict_rms
-from railmpc_core.report import DEFAULT_BATCHES, RmsResult, format_table
+from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_span
 from railmpc_core.simulate import ENGINES, simulate
 from railmpc_core.track import TRACK_KINDS, make_track
 from railmpc_core.vehicle import discrete_model
-
-DEFAULT_SKIP = 5.0  # s of initial transient left out of simulated RMS
 
 
 def predicted(name: str, args: argparse.Namespace) -> RmsResult:
@@ -90,20 +88,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     rms, info = simulated(args.controller, args)
     result = {**rms.to_json(), **info, "duration_s": args.duration, "seed": args.seed, "skip_s": args.skip}
     table = format_table([(f"{args.controller} (simulated)", result)])
-    emit(args, result, f"{table}\n({info['steps']} steps, {info['engine']} engine, {info['seconds']:.2f} s)")
+    footer = f"({info['steps']} steps, {info['engine']} engine, {info['seconds']:.2f} s)"
+    emit(args, result, f"{rms_span(args.skip, args.duration)}\n{table}\n{footer}")
     return 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     rows: list[tuple[str, dict[str, Any]]] = []
-    out: dict[str, Any] = {"runs": []}
+    out: dict[str, Any] = {"duration_s": args.duration, "seed": args.seed, "skip_s": args.skip, "runs": []}
     for name in names:
         pred = predicted(name, args).to_json()
         sim, info = simulated(name, args)
         rows += [(f"{name} predicted", pred), (f"{name} simulated", sim.to_json())]
         out["runs"].append({"controller": name, "predicted": pred, "simulated": {**sim.to_json(), **info}})
-    header = f"Random track, seed {args.seed}, {args.duration:g} s ({args.skip:g} s skipped); ± = 95 % CI"
+    header = f"Random track, seed {args.seed}; simulated {rms_span(args.skip, args.duration)}; ± = 95 % CI"
     emit(args, out, f"{header}\n{format_table(rows)}")
     return 0
 
