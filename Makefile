@@ -4,7 +4,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# Every process we start keeps DDS discovery on this machine, in a domain of its own (DESIGN.md §3).
+# Every process we start keeps DDS discovery on this machine, in a domain of its own (DESIGN.md §3):
+# ROS_DOMAIN_ID from the environment, else 77, which `railmpc demo` runs in; `make demo DOMAIN_ID=N`
+# passes --domain-id N instead.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export ROS_DOMAIN_ID ?= 77
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
@@ -14,6 +16,7 @@ export OPENBLAS_NUM_THREADS := 1
 DURATION ?= 40
 SEED ?= 1
 CONTROLLERS ?= passive,skyhook,mpc
+DOMAIN_ID ?=
 
 .PHONY: setup test lint demo bench clean
 
@@ -56,7 +59,7 @@ lint: setup
 	$(BIN)/mypy --strict --allow-untyped-calls --ignore-missing-imports $(foreach p,$(ROS_PKGS),$(p)/$(p))
 
 demo: setup
-	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)$(if $(OUT), --out $(OUT))
+	$(BIN)/railmpc demo --duration $(DURATION) --seed $(SEED) --controllers $(CONTROLLERS)$(if $(OUT), --out $(OUT))$(if $(DOMAIN_ID), --domain-id $(DOMAIN_ID))
 
 bench: setup
 	$(BIN)/python bench/bench_simulate.py

@@ -3,35 +3,38 @@
 For each controller (default passive, skyhook, mpc: the paper's best row, r1 = 1e-8, q2 = 1/0.02^2,
 gamma^2 = 1000) it runs, on the same random track (same seed)::
 
-    railmpc up --controller C --mode lockstep --duration S --seed N --record RUN/C --run-dir RUN/C
+    railmpc up --controller C --mode lockstep --duration S --seed N --skip K --record RUN/C --run-dir RUN/C
+               [--domain-id ID]
 
 then analyses the three logs as ``railmpc analyse RUN/*/*.mcap --skip K --plot RUN/figures`` does, and
-prints one table: measured RMS with 95 % confidence intervals, the analytical (Lyapunov) prediction
-beside each, and the change relative to passive. MCAP files, figures and a `demo.json` with every
-number stay in the run folder, whose path is printed. Progress goes to stderr.
+prints one table: measured RMS with 95 % confidence intervals (the span they cover and what was skipped
+on the line above it), the analytical (Lyapunov) prediction beside each, and the change relative to
+passive. MCAP files, figures and a `demo.json` with every number stay in the run folder, whose path is
+printed. Progress goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 from railmpc_core.cli.common import ArgumentParser, finite_float
-from railmpc_core.controllers.factory import make_controller
+from railmpc_core.cli.rms_commands import check_run_span
+from railmpc_core.controllers.factory import CONTROLLER_NAMES, make_controller
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import load_params
 from railmpc_core.predict import predict_rms
-from railmpc_core.report import ACC_KEYS, END_KEYS, format_table
+from railmpc_core.report import ACC_KEYS, DEFAULT_SKIP, END_KEYS, format_table, rms_span
 
 from railmpc_bringup import up
 
 DEFAULT_CONTROLLERS = "passive,skyhook,mpc"
 DEFAULT_DURATION = 40.0
-DEFAULT_SKIP = 5.0
 GROUPS = (("acc_pctg", ACC_KEYS), ("defl_mm", END_KEYS))
 
 
@@ -40,10 +43,18 @@ def progress(text: str) -> None:
     sys.stderr.flush()
 
 
+def _number(value: float) -> str:
+    """`value` as short text that reads back as the same float (5 rather than 5.0)."""
+    text = f"{value:g}"
+    return text if float(text) == value else repr(value)
+
+
 def up_command(name: str, args: argparse.Namespace, run_dir: Path) -> list[str]:
     """The `railmpc up` arguments of one run (printed, then run in this process)."""
-    command = ["--controller", name, "--mode", "lockstep", "--duration", f"{args.duration:g}"]
-    command += ["--seed", str(args.seed), "--record", str(run_dir), "--run-dir", str(run_dir)]
+    command = ["--controller", name, "--mode", "lockstep", "--duration", _number(args.duration)]
+    command += ["--seed", str(args.seed), "--skip", _number(args.skip)]
+    command += ["--record", str(run_dir), "--run-dir", str(run_dir)]
+    command += ["--domain-id", str(args.domain_id)] if args.domain_id is not None else []
     return command + (["--params", args.params] if args.params else [])
 
 
@@ -71,6 +82,14 @@ def relative_change(value: dict[str, Any], reference: dict[str, Any]) -> dict[st
         group: {k: 100.0 * (value[group][k] / reference[group][k] - 1.0) for k in keys if reference[group][k]}
         for group, keys in GROUPS
     }
+
+
+def table_header(args: argparse.Namespace) -> str:
+    """What the table shows: the runs, the span the measured RMS cover (what was skipped), the columns."""
+    return (
+        f"Lock-step ROS 2 graph, random track seed {args.seed}; measured {rms_span(args.skip, args.duration)};\n"
+        "measured = from the recorded MCAP, ± = 95 % CI; predicted = Lyapunov (mpc: its unconstrained limit)"
+    )
 
 
 def summary_table(runs: list[dict[str, Any]]) -> str:
@@ -110,17 +129,17 @@ def run_demo(args: argparse.Namespace) -> int:
     from recorder.figures import write_figures
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    unknown = [n for n in names if n not in up.CONTROLLERS]
+    unknown = [n for n in names if n not in CONTROLLER_NAMES]
     if not names or unknown:
         raise ConfigError(
-            f"--controllers: unknown controller(s) {unknown or names} (expected: {', '.join(up.CONTROLLERS)})"
+            f"--controllers: unknown controller(s) {unknown or names} (expected: {', '.join(CONTROLLER_NAMES)})"
         )
-    if not args.duration > 2 * args.skip:
-        raise ConfigError(f"--duration {args.duration:g} s must exceed twice --skip {args.skip:g} s")
+    p = load_params(args.params)
+    check_run_span(args.duration, args.skip, p.sample_time)
+    up.select_domain_id(args.domain_id, os.environ)  # a bad $ROS_DOMAIN_ID: refused before the first run
     folder = Path(args.out or Path("runs") / time.strftime("demo-%Y%m%d-%H%M%S")).resolve()
     folder.mkdir(parents=True, exist_ok=True)
     progress(f"{len(names)} lock-step runs of {args.duration:g} s, seed {args.seed}, into {folder}")
-    p = load_params(args.params)
     runs, series = [], []
     for i, name in enumerate(names, start=1):
         progress(f"[{i}/{len(names)}] {name}")
@@ -139,8 +158,7 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, default=str))
     else:
-        print(f"Lock-step ROS 2 graph, random track seed {args.seed}, {args.duration:g} s ({args.skip:g} s skipped);")
-        print("measured = from the recorded MCAP, ± = 95 % CI; predicted = Lyapunov (mpc: its unconstrained limit)")
+        print(table_header(args))
         print(summary_table(runs))
         print(f"\nrun folder: {folder}  (MCAP logs, figures/, demo.json)")
     return 0
@@ -160,6 +178,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="transient left out, s (default: %(default)g)",
     )
     parser.add_argument("--params", metavar="FILE", help="vehicle parameter YAML (default: the shipped set)")
+    parser.add_argument(
+        "--domain-id",
+        type=up.int_in(0, up.DOMAIN_ID_MAX),
+        metavar="ID",
+        help=f"ROS_DOMAIN_ID of the runs, 0-{up.DOMAIN_ID_MAX} (default: $ROS_DOMAIN_ID when set, else from the pid)",
+    )
     parser.add_argument("--out", metavar="DIR", help="run folder (default: runs/demo-<date>-<time>)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 

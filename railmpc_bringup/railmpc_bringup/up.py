@@ -1,22 +1,28 @@
 """`railmpc up`: run the node graph on this machine as separate processes and summarise the run.
 
     railmpc up --controller passive|skyhook|mpc --mode lockstep|realtime --duration S --seed N
-               [--track SPEC] [--params FILE] [--ros-params YAML] [--domain-id ID] [--json]
+               [--track SPEC] [--params FILE] [--ros-params YAML] [--param NODE:NAME=VALUE ...]
+               [--skip S] [--domain-id ID] [--json]
 
 Starts the colcon-built executables ``ros2_ws/install/<pkg>/lib/<pkg>/<exe>`` (what ``ros2 run``
 resolves) for the controller, the track and the sim, each with ``--ros-args --params-file
-ros2_ws/params/railmpc.yaml`` plus the run's overrides. Every process gets the run's own ROS_DOMAIN_ID
-(default: picked from this process id, so parallel runs do not cross-talk) and
-ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (``--discovery-range SUBNET`` is the explicit opt-in to other
-hosts). The sim runs the whole duration and exits by itself, after writing ``sim_run.npz`` and
-``sim_summary.json`` into the run directory (its ``output_dir`` parameter); that is where the results
-come from. The other nodes are then stopped cleanly: SIGINT, then SIGTERM after a grace period (SIGKILL
-only as a last resort). Meanwhile this process listens to /diagnostics for each node's counters.
+ros2_ws/params/railmpc.yaml`` plus the run's overrides. Each ``--param`` is converted to the type the
+node declares for that parameter and checked against its range and choices, and a ``--ros-params`` file
+may set only parameters the nodes declare: anything else is refused before a process starts. Every
+process gets the run's ROS_DOMAIN_ID (``--domain-id``, else $ROS_DOMAIN_ID, else one picked from this
+process id, so parallel runs do not cross-talk) and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+(``--discovery-range SUBNET`` is the explicit opt-in to other hosts). The sim runs the whole duration
+and exits by itself, after writing ``sim_run.npz`` and ``sim_summary.json`` into the run directory (its
+``output_dir`` parameter); that is where the results come from. The other nodes are then stopped
+cleanly: SIGINT, then SIGTERM after a grace period (SIGKILL only as a last resort). Meanwhile this
+process listens to /diagnostics for each node's counters.
 
 The JSON summary: ``steps``, ``steps_per_s`` (sim steps over the sim's stepping wall time),
 ``late_commands``, ``rms`` (the layout of `railmpc simulate`, from the measurements and forces the sim
-published and applied), ``diagnostics`` (the last counters of each node), ``sim`` (the sim's whole
-summary: resends, latency percentiles in real time, ...), ``exit_codes``, ``run_dir``, ``domain_id``.
+published and applied, after ``skip_s`` s of transient: ``--skip``, default that of `railmpc analyse`, or
+0 for a run too short for it), ``dt_s``, ``diagnostics`` (the last counters of each node), ``sim`` (the
+sim's whole summary: resends, latency percentiles in real time, ...), ``exit_codes``, ``run_dir``,
+``domain_id``.
 """
 
 from __future__ import annotations
@@ -31,17 +37,24 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from railmpc_core.cli.common import ArgumentParser, finite_float
+from railmpc_core.cli.rms_commands import check_run_span
+from railmpc_core.controllers.factory import CONTROLLER_NAMES
+from railmpc_core.errors import ConfigError
+from railmpc_core.graph import MODES
+from railmpc_core.report import DEFAULT_SKIP
 
-from railmpc_bringup.params_yaml import node_specs
+from railmpc_bringup.params_yaml import check_params_file, parse_overrides, spec_table
 
 NODES = (("controller_node", "controller"), ("track_node", "track"), ("sim_node", "sim"))
-CONTROLLERS = ("passive", "skyhook", "mpc")
-MODES = ("lockstep", "realtime")
 STOP_GRACE = 5.0  # s after SIGINT before SIGTERM
+DOMAIN_ID_MAX = 232  # Fast DDS: the highest ROS_DOMAIN_ID whose UDP ports (7400 + 250 * ID + ...) fit in 16 bits
 
 
 def workspace() -> Path:
@@ -59,6 +72,38 @@ def executable(ws: Path, package: str, name: str) -> Path:
 
 def default_domain_id() -> int:
     return 100 + os.getpid() % 100
+
+
+def select_domain_id(explicit: int | None, environ: Mapping[str, str]) -> int:
+    """The run's ROS_DOMAIN_ID: --domain-id, else $ROS_DOMAIN_ID when set, else `default_domain_id()`;
+    ConfigError (one line) for an environment value that is not a whole number in [0, DOMAIN_ID_MAX]."""
+    if explicit is not None:
+        return explicit
+    text = environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return default_domain_id()
+    try:
+        value = int(text)
+    except ValueError:
+        raise ConfigError(f"ROS_DOMAIN_ID={text!r} (environment): not a whole number") from None
+    if not 0 <= value <= DOMAIN_ID_MAX:
+        raise ConfigError(f"ROS_DOMAIN_ID={text} (environment): outside [0, {DOMAIN_ID_MAX}] (the Fast DDS limit)")
+    return value
+
+
+def select_skip(skip: float | None, duration: float, dt: float) -> float:
+    """The transient left out of the run's RMS, s: --skip, checked like `railmpc simulate --skip` (ConfigError
+    when negative or too long for the run); unset: DEFAULT_SKIP (as `railmpc analyse`), or 0 for a run too
+    short to skip that much."""
+    if skip is not None:
+        check_run_span(duration, skip, dt)
+        return skip
+    default: float = DEFAULT_SKIP
+    try:
+        check_run_span(duration, default, dt)
+    except ConfigError:
+        return 0.0
+    return default
 
 
 def node_env(domain_id: int, discovery_range: str, ws: Path) -> dict[str, str]:
@@ -88,32 +133,11 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
     if args.mode == "realtime":
         for name in ("sim", "controller", "track"):
             per_node[name]["realtime_priority"] = args.realtime_priority
-    values = {**common, **per_node[node]}
-    specs = {s.name: s for s in dict(node_specs())[node]}
-    for item in args.param or []:
-        target, _, assignment = item.partition(":")
-        if target == node:
-            key, _, text = assignment.partition("=")
-            spec = specs.get(key)  # a text parameter stays text (cpu_affinity=1 is the CPU list "1")
-            values[key] = text if spec is not None and isinstance(spec.default, str) else _yaml_scalar(text)
-    if node == "track":
-        values.pop("mode", None)
+    values = {**common, **per_node[node], **parse_overrides(args.param or [], spec_table())[node]}
     out = ["--ros-args", "--params-file", str(ros_params)]
     for key, value in values.items():
         out += ["-p", f"{key}:={_ros_value(value)}"]
     return out + ["--log-level", args.log_level]
-
-
-def _yaml_scalar(text: str) -> Any:
-    import yaml
-
-    value = yaml.safe_load(text) if text else ""
-    if isinstance(value, str):
-        try:
-            return float(value)  # YAML 1.1 reads 1e-8 as text
-        except ValueError:
-            return value
-    return value
 
 
 def _param(text: str) -> str:
@@ -124,6 +148,7 @@ def _param(text: str) -> str:
 
 
 def _ros_value(value: Any) -> str:
+    """A value as `-p name:=VALUE` text that ROS reads back as the same type (a float keeps its point)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
@@ -211,11 +236,12 @@ def stop(proc: subprocess.Popen[bytes]) -> int:
     return int(proc.wait())
 
 
-def rms_json(controller: str, measurements: np.ndarray, forces: np.ndarray) -> dict[str, Any] | None:
+def rms_json(controller: str, measurements: np.ndarray, forces: np.ndarray, skip: int) -> dict[str, Any] | None:
+    """RMS after `skip` samples, in the layout of `railmpc simulate`; None when too few samples remain."""
     from railmpc_core.report import rms_of_run
 
     try:
-        out: dict[str, Any] = rms_of_run(controller, measurements, forces).to_json()
+        out: dict[str, Any] = rms_of_run(controller, measurements, forces, skip).to_json()
         return out
     except ValueError:
         return None  # too few samples for the confidence intervals
@@ -232,49 +258,94 @@ def absolute_paths(args: argparse.Namespace) -> None:
             args.track = prefix + str(Path(args.track[len(prefix) :]).resolve())
 
 
-def run_up(args: argparse.Namespace) -> dict[str, Any]:
+@dataclass(frozen=True)
+class RunPlan:
+    """What a run needs, settled (and every option checked) before any process starts."""
+
+    ws: Path
+    ros_params: Path
+    domain_id: int
+    dt: float  # s, the vehicle's sample time
+    skip_s: float  # s of transient left out of the RMS
+    steps_expected: int
+    exes: dict[str, Path]
+
+
+def plan_run(args: argparse.Namespace) -> RunPlan:
+    """Check every option against what it names (files, node parameters, the domain, the RMS span);
+    ConfigError or FileNotFoundError, one line, before anything is started or created."""
+    from railmpc_core.params import load_params
+    from railmpc_core.track import n_samples
+
     absolute_paths(args)
     ws = Path(args.workspace) if args.workspace else workspace()
     ros_params = Path(args.ros_params) if args.ros_params else ws / "params" / "railmpc.yaml"
-    domain_id = args.domain_id if args.domain_id is not None else default_domain_id()
+    table = spec_table()
+    if args.ros_params:
+        check_params_file(ros_params, table)
+    parse_overrides(args.param or [], table)
+    domain_id = select_domain_id(args.domain_id, os.environ)
+    dt = load_params(args.params).sample_time
+    skip = select_skip(args.skip, args.duration, dt)
+    exes = {node: executable(ws, pkg, node) for pkg, node in NODES}
+    return RunPlan(ws, ros_params, domain_id, dt, skip, n_samples(args.duration, dt), exes)
+
+
+def prepare_run_dir(args: argparse.Namespace) -> Path:
     run_dir = Path(args.run_dir) if args.run_dir else Path(tempfile.mkdtemp(prefix="railmpc-up-"))
     run_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("sim_summary.json", "sim_run.npz"):  # a reused --run-dir must not report an older run
         (run_dir / stale).unlink(missing_ok=True)
-    exes = {node: executable(ws, pkg, node) for pkg, node in NODES}
-    env = node_env(domain_id, args.discovery_range, ws)
+    return run_dir
+
+
+def start_node(
+    args: argparse.Namespace, plan: RunPlan, node: str, env: dict[str, str], run_dir: Path
+) -> subprocess.Popen[bytes]:
+    """One node's process, its output in RUN_DIR/<node>.log."""
+    with open(run_dir / f"{node}.log", "wb") as log:  # the child keeps its own descriptor
+        return subprocess.Popen(
+            [str(plan.exes[node]), *node_args(args, node, run_dir, plan.ros_params)],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=run_dir,
+        )
+
+
+def wait_for_sim(procs: dict[str, subprocess.Popen[bytes]], timeout: float, run_dir: Path) -> None:
+    """Until the sim exits by itself (its run is over), the timeout passes, or another node dies first (then
+    its last log line, usually the one-line error naming the bad value, goes to stderr)."""
+    deadline = time.monotonic() + timeout
+    while procs["sim"].poll() is None and time.monotonic() < deadline:
+        dead = [n for n, p in procs.items() if n != "sim" and p.poll() is not None]
+        if dead:  # a node died before the run ended: no point waiting for the sim
+            print(f"railmpc up: {', '.join(dead)} exited early; see {run_dir}", file=sys.stderr)
+            for node in dead:
+                lines = (run_dir / f"{node}.log").read_text(errors="replace").strip().splitlines()
+                if lines:
+                    print(f"railmpc up: {node}: {lines[-1]}", file=sys.stderr)
+            return
+        time.sleep(0.05)
+
+
+def run_up(args: argparse.Namespace) -> dict[str, Any]:
+    plan = plan_run(args)
+    run_dir = prepare_run_dir(args)
+    env = node_env(plan.domain_id, args.discovery_range, plan.ws)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range  # for our own listener
     t_start = time.monotonic()
-    recorder = start_recording(args, env, ws) if args.record else None  # first: it must see step 0
+    recorder = start_recording(args, env, plan.ws) if args.record else None  # first: it must see step 0
     listener: DiagnosticsListener | None = None
     procs: dict[str, subprocess.Popen[bytes]] = {}
     recording: dict[str, Any] | None = None
     try:
-        listener = DiagnosticsListener(domain_id)
+        listener = DiagnosticsListener(plan.domain_id)
         for _, node in NODES:
-            with open(run_dir / f"{node}.log", "wb") as log:  # the child keeps its own descriptor
-                procs[node] = subprocess.Popen(
-                    [str(exes[node]), *node_args(args, node, run_dir, ros_params)],
-                    env=env,
-                    stdout=log,
-                    stderr=subprocess.STDOUT,
-                    cwd=run_dir,
-                )
-        timeout = args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration
-        deadline = time.monotonic() + timeout
-        while procs["sim"].poll() is None and time.monotonic() < deadline:
-            dead = [n for n, p in procs.items() if n != "sim" and p.poll() is not None]
-            if dead:  # a node died before the run ended: no point waiting for the sim
-                print(f"railmpc up: {', '.join(dead)} exited early; see {run_dir}", file=sys.stderr)
-                for node in dead:  # its own last words: usually the one-line error naming the bad value
-                    lines = (run_dir / f"{node}.log").read_text(errors="replace").strip().splitlines()
-                    if lines:
-                        print(f"railmpc up: {node}: {lines[-1]}", file=sys.stderr)
-                break
-            time.sleep(0.05)
+            procs[node] = start_node(args, plan, node, env, run_dir)
+        wait_for_sim(procs, args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration, run_dir)
         t_done = time.monotonic()
-        others = [n for n in procs if n != "sim" and procs[n].poll() is None]
-        listener.wait_fresh(others, t_done, timeout=3.0)
+        listener.wait_fresh([n for n in procs if n != "sim" and procs[n].poll() is None], t_done, timeout=3.0)
     finally:
         codes = {node: stop(proc) for node, proc in reversed(list(procs.items()))}
         try:
@@ -283,9 +354,24 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
         finally:
             if listener is not None:
                 listener.close()
+    return {
+        **collect_summary(args, plan, run_dir, listener.latest),
+        "exit_codes": codes,
+        "wall_time_s": time.monotonic() - t_start,
+        "run_dir": str(run_dir),
+        "domain_id": plan.domain_id,
+        "record": recording,
+    }
+
+
+def collect_summary(
+    args: argparse.Namespace, plan: RunPlan, run_dir: Path, latest: dict[str, dict[str, str]]
+) -> dict[str, Any]:
+    """The run's summary from what the sim wrote (sim_summary.json, sim_run.npz) and the newest
+    /diagnostics of each node."""
     summary_path = run_dir / "sim_summary.json"
     sim = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    diag = {node: counters(values) for node, values in sorted(listener.latest.items())}
+    diag = {node: counters(values) for node, values in sorted(latest.items())}
     if sim:  # the sim's own end-of-run counters are authoritative (its last /diagnostics may be missed)
         diag["sim"] = {**diag.get("sim", {}), **{k: v for k, v in sim.items() if isinstance(v, int | float)}}
         diag["sim"].update(sim.get("rejections", {}))
@@ -294,11 +380,7 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     run_file = run_dir / "sim_run.npz"
     if run_file.exists():
         with np.load(run_file) as data:
-            rms = rms_json(controller_name, data["measurements"], data["forces"])
-    from railmpc_core.params import load_params
-    from railmpc_core.track import n_samples
-
-    expected = n_samples(args.duration, load_params(args.params).sample_time)
+            rms = rms_json(controller_name, data["measurements"], data["forces"], round(plan.skip_s / plan.dt))
     return {
         "controller": args.controller,
         "mode": args.mode,
@@ -306,17 +388,14 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "track": args.track,
         "steps": sim.get("steps", 0),
-        "steps_expected": expected,
+        "steps_expected": plan.steps_expected,
         "steps_per_s": sim.get("steps_per_s", 0.0),
         "late_commands": sim.get("late_commands"),
         "rms": rms,
+        "skip_s": plan.skip_s,
+        "dt_s": plan.dt,
         "diagnostics": diag,
         "sim": sim,
-        "exit_codes": codes,
-        "wall_time_s": time.monotonic() - t_start,
-        "run_dir": str(run_dir),
-        "domain_id": domain_id,
-        "record": recording,
     }
 
 
@@ -331,7 +410,7 @@ def start_recording(args: argparse.Namespace, env: dict[str, str], ws: Path) -> 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--controller", choices=CONTROLLERS, default="skyhook", help="controller (default: %(default)s)"
+        "--controller", choices=CONTROLLER_NAMES, default="skyhook", help="controller (default: %(default)s)"
     )
     parser.add_argument("--mode", choices=MODES, default="lockstep", help="run mode (default: %(default)s)")
     parser.add_argument("--duration", type=_positive, default=2.0, metavar="S", help="run length in s (default: 2)")
@@ -347,7 +426,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--ros-params", metavar="YAML", help="node parameter file (default: ros2_ws/params/railmpc.yaml)"
     )
     parser.add_argument("--driver", default="topic", help="actuator driver of the controller (default: topic)")
-    parser.add_argument("--domain-id", type=int, metavar="ID", help="ROS_DOMAIN_ID of the run (default: from the pid)")
+    parser.add_argument(
+        "--domain-id",
+        type=int_in(0, DOMAIN_ID_MAX),
+        metavar="ID",
+        help=f"ROS_DOMAIN_ID of the run, 0-{DOMAIN_ID_MAX} (default: $ROS_DOMAIN_ID when set, else from the pid)",
+    )
     parser.add_argument(
         "--discovery-range",
         choices=("LOCALHOST", "SUBNET"),
@@ -356,14 +440,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--realtime-priority",
-        type=_int_in(0, 99),
+        type=int_in(0, 99),
         default=0,
         metavar="P",
         help="realtime mode: SCHED_FIFO priority 1-99 of the node processes (default: 0, normal scheduling)",
     )
     parser.add_argument(
         "--cpu-latency-us",
-        type=_int_in(-1, 1_000_000),
+        type=int_in(-1, 1_000_000),
         default=0,
         metavar="US",
         help="CPU wake-up latency the sim and the controller request from the kernel while they run (PM QoS, "
@@ -374,7 +458,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         type=_param,
         metavar="NODE:NAME=VALUE",
-        help="set a node parameter, e.g. controller:mpc_u_max=60000 (repeatable; see docs/ros.md)",
+        help="set a node parameter, e.g. controller:mpc_u_max=60000 (repeatable; converted to the parameter's "
+        "type and checked against its range; see docs/ros.md)",
+    )
+    parser.add_argument(
+        "--skip",
+        type=finite_float,
+        metavar="S",
+        help=f"initial transient left out of the RMS, s (default: {DEFAULT_SKIP:g} as `railmpc analyse`, "
+        f"or 0 for a run of {2 * DEFAULT_SKIP:g} s or less)",
     )
     parser.add_argument(
         "--record", metavar="DIR", help="record every topic to an MCAP file in DIR (recorder first in, last out)"
@@ -388,7 +480,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
-def _int_in(low: int, high: int) -> Any:
+def int_in(low: int, high: int) -> Any:
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -416,7 +508,7 @@ def cmd_up(args: argparse.Namespace) -> int:
 
     try:
         result = run_up(args)
-    except FileNotFoundError as exc:
+    except (ConfigError, FileNotFoundError) as exc:
         print(f"railmpc up: error: {exc}", file=sys.stderr)
         return 2
     except RecorderFailed as exc:  # e.g. an unwritable --record directory
@@ -432,8 +524,9 @@ def cmd_up(args: argparse.Namespace) -> int:
             f"late commands {result['late_commands']}, run dir {result['run_dir']}"
         )
         if result["rms"] is not None:
-            from railmpc_core.report import format_table
+            from railmpc_core.report import format_table, rms_span
 
+            print(rms_span(result["skip_s"], result["steps"] * result["dt_s"]))
             print(format_table([(result["rms"]["controller"], result["rms"])]))
         if result["record"] is not None:
             print(f"recorded {result['record']['messages']} messages to {result['record']['path']}")
@@ -458,7 +551,7 @@ def register(subparsers: Any) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """`ros2 run railmpc_bringup up ...` (same options as `railmpc up`)."""
-    parser = argparse.ArgumentParser(prog="railmpc up")
+    parser = ArgumentParser(prog="railmpc up")  # usage errors: one line, exit 2
     add_arguments(parser)
     args, _ros = parser.parse_known_args(argv)
     return cmd_up(args)

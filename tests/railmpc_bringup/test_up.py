@@ -1,4 +1,5 @@
-"""`railmpc up` in lock-step equals the core's step simulation to the bit, for every controller."""
+"""`railmpc up` in lock-step equals the core's step simulation to the bit, for every controller; a node that
+fails ends the run; node parameters arrive with their declared types, and an unknown one starts nothing."""
 
 from __future__ import annotations
 
@@ -63,3 +64,36 @@ def test_a_node_that_fails_ends_the_run_at_once(tmp_path: Path) -> None:
     assert out["exit_codes"]["controller"] == 2 and out["steps"] < 60000
     assert "no actuator driver 'nope'" in (tmp_path / "controller.log").read_text()
     assert "controller exited early" in done.stderr
+
+
+def test_a_param_gets_its_declared_type_and_skip_leaves_out_the_transient(tmp_path: Path) -> None:
+    """`--param controller:mpc_u_max=60000`, the example of `up --help`: the controller declares a float and
+    starts with it. `--skip 0.5` leaves the first 500 samples out of the RMS, and the JSON says so."""
+    out = railmpc_up(
+        "--controller", "skyhook", "--duration", str(DURATION), "--seed", str(SEED),
+        "--param", "controller:mpc_u_max=60000", "--skip", "0.5", domain=next_domain(), run_dir=tmp_path,
+    )  # fmt: skip
+    assert all(code == 0 for code in out["exit_codes"].values()), out["exit_codes"]
+    assert out["steps"] == out["steps_expected"] == 2000
+    assert out["skip_s"] == 0.5 and out["dt_s"] == 0.001
+    run = load_sim_run(tmp_path)
+    assert out["rms"] == rms_of_run(out["rms"]["controller"], run["measurements"], run["forces"], 500).to_json()
+
+
+def test_an_unknown_param_is_refused_before_any_node_starts(tmp_path: Path) -> None:
+    import subprocess
+
+    from tests.railmpc_bringup.graph import VENV, ros_env
+
+    domain = next_domain()
+    done = subprocess.run(
+        [str(VENV / "bin" / "railmpc"), "up", "--param", "controller:max_forc=1000.0", "--domain-id", str(domain),
+         "--run-dir", str(tmp_path / "run"), "--json"],
+        env=ros_env(domain), capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr == (
+        "railmpc up: error: --param controller:max_forc=1000.0: "
+        "node 'controller' has no parameter 'max_forc' (did you mean 'max_force'?)\n"
+    )
+    assert not (tmp_path / "run").exists(), "no run directory, so no node log: nothing was started"
