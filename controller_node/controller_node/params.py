@@ -14,10 +14,10 @@ from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
 from railmpc_core.controllers.mpc_realtime import DEFAULT_MAX_GAIN_AGE
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
+from railmpc_core.graph import MODES
 from railmpc_core.lmi.backends import BACKENDS
 from railmpc_core.lmi.solver import DEFAULT_BACKEND, DEFAULT_WBAR, LmiConfig
 from railmpc_core.lmi.weights import DEFAULT_GAMMA2, DEFAULT_Q1, DEFAULT_Q2, DEFAULT_R1
-from railmpc_core.loop.handshake import MODES
 from railmpc_core.loop.safety import SafetyLimits
 from railmpc_core.params import VehicleParams
 from railmpc_msgs_py.params import ParamSpec

@@ -1,8 +1,8 @@
 """The railmpc topic contract: every topic name, QoS profile, message type, field order and unit.
 
 All topics use standard ``common_interfaces`` messages, so ``ros2 topic echo``, rosbag2, Foxglove and
-PlotJuggler decode them with nothing to build (DESIGN.md §2). Every per-step message is stamped with
-the *sample time* of the step it belongs to, ``t_k = k * dt`` (integer nanoseconds, ``dt`` the vehicle
+PlotJuggler decode them with nothing to build (docs/architecture.md, "What lives where"). Every per-step
+message is stamped with the *sample time* of the step it belongs to, ``t_k = k * dt`` (integer nanoseconds, ``dt`` the vehicle
 sample time, 1 ms by default); the stamp is the step index on the wire, in lock-step and in real time.
 Units are SI on every topic.
 
@@ -39,8 +39,9 @@ sensor_msgs/JointState                  pushing the body up): ``name =          
 std_msgs/Header                         k and needs w[k] (and u[k]): stamp t_k, keep-last 1). sim -> track,
                                         sent at every STEP_EVERY-th step and    (STEP_EVERY < LOOKAHEAD,
                                         whenever the sim waits for w[k].        so w[k] is always there).
-                                        ``frame_id`` = the run mode
-                                        (``lockstep`` or ``realtime``).
+                                        ``frame_id`` = the run's descriptor
+                                        (railmpc_core.loop.handshake: mode,
+                                        steps, vehicle fingerprint).
 ``/railmpc/estop``                      emergency stop: ``data = true``         ESTOP_QOS (reliable,
 std_msgs/Bool                           engages; latched in the driver layer    transient-local, keep-last
                                         until the controller's ``~/reset_estop`` 1). anyone -> controller.
@@ -78,6 +79,7 @@ one stamp). So a lost best-effort sample costs RESEND_PERIOD of wall time, never
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray as DiagnosticArray  # re-exported: the contract's types
+from railmpc_core.graph import MODES as MODES  # re-exported: lockstep, realtime (defined without ROS)
 from railmpc_core.vehicle import OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -87,7 +89,6 @@ from std_msgs.msg import Bool as Bool
 from std_msgs.msg import Header as Header
 
 # ---- topic names -------------------------------------------------------------------------------
-NAMESPACE = "/railmpc"
 TRACK_TOPIC = "/railmpc/track"
 VEHICLE_TOPIC = "/railmpc/vehicle"
 SUSPENSION_TOPIC = "/railmpc/vehicle/suspension"
@@ -116,7 +117,6 @@ VEHICLE_CHANNELS = tuple(f"state/{n}" for n in STATE_NAMES) + tuple(f"sensor/{n}
 CHANNEL_UNITS = tuple(STATE_UNITS) + ("m/s^2", "m/s^2", "m/s^2", "m", "m")
 assert len(VEHICLE_CHANNELS) == len(set(VEHICLE_CHANNELS)) == len(CHANNEL_UNITS) == 15
 
-MODES = ("lockstep", "realtime")
 SAFETY_FRAME = "safety"  # header.frame_id of a zero commanded by the safety layer (watchdog, e-stop)
 
 # ---- QoS -----------------------------------------------------------------------------------------

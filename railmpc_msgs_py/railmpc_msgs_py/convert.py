@@ -20,8 +20,10 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from railmpc_core.arrays import Vector
+from railmpc_core.graph import NS_PER_S as NS_PER_S  # re-exported: the stamps' time base
+from railmpc_core.graph import from_ns
 from railmpc_core.loop.handshake import RunDescriptor
-from railmpc_core.loop.samples import NS_PER_S, InputError, stamp_to_ns
+from railmpc_core.loop.samples import InputError, stamp_to_ns
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
@@ -51,7 +53,8 @@ def time_to_ns(stamp: Time, source: str = "stamp") -> int:
 def ns_to_time(ns: int) -> Time:
     if ns < 0:
         raise MessageError("stamp", "stamp", f"stamp {ns} ns is negative")
-    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+    sec, nanosec = from_ns(ns)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 # ---- typed values ----------------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from railmpc_core.loop.handshake import MODES
+from railmpc_core.graph import MODES
 from railmpc_core.loop.lockstep import LockstepTimeouts
 from railmpc_core.loop.realtime import RealtimeLimits
 from railmpc_msgs_py.params import ParamSpec

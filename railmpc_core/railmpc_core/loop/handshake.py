@@ -11,9 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from railmpc_core.graph import MODES
 from railmpc_core.loop.samples import InputError
-
-MODES = ("lockstep", "realtime")
 
 
 @dataclass(frozen=True)

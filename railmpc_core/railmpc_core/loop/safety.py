@@ -32,7 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from railmpc_core.arrays import Vector
-from railmpc_core.loop.samples import NS_PER_S
+from railmpc_core.graph import NS_PER_S
 
 SAFETY_STAMP = -1  # the stamp passed to write_forces for a safety zero (watchdog, e-stop)
 ZERO = np.zeros(2)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-NS_PER_S = 1_000_000_000
+from railmpc_core.graph import NS_PER_S, to_ns
 
 # The kinds of fault an input can have; diagnostics count rejections under these names.
 KINDS = ("type", "names", "length", "non_finite", "stamp", "out_of_order", "stale")
@@ -36,7 +36,7 @@ def stamp_to_ns(sec: int, nanosec: int, source: str = "stamp") -> int:
     """A (sec, nanosec) time stamp as integer nanoseconds (must be >= 0 with nanosec < 1 s)."""
     if sec < 0 or not 0 <= nanosec < NS_PER_S:
         raise InputError(source, "stamp", f"stamp {sec} s + {nanosec} ns is not a valid time")
-    return int(sec) * NS_PER_S + int(nanosec)
+    return to_ns(sec, nanosec)
 
 
 @dataclass(frozen=True)
