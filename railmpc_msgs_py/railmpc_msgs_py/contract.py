@@ -2,8 +2,9 @@
 
 All topics use standard ``common_interfaces`` messages, so ``ros2 topic echo``, rosbag2, Foxglove and
 PlotJuggler decode them with nothing to build (docs/architecture.md, "What lives where"). Every per-step
-message is stamped with the *sample time* of the step it belongs to, ``t_k = k * dt`` (integer nanoseconds, ``dt`` the vehicle
-sample time, 1 ms by default); the stamp is the step index on the wire, in lock-step and in real time.
+message is stamped with the *sample time* of the step it belongs to, ``t_k = k * dt`` (integer
+nanoseconds, ``dt`` the vehicle sample time, 1 ms by default); the stamp is the step index on the wire,
+in lock-step and in real time.
 Units are SI on every topic.
 
 ======================================  ======================================  =============================
