@@ -23,7 +23,7 @@ sim:
     mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock). read-only.
     duration: 2.0  # run length, s (the track node follows it) [0.001, 100000.0]. read-only.
     command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
-    track_hold: 20  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.
+    track_hold: 100  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.
     lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s [0.1, 3600.0].
     track_timeout: 10.0  # lockstep: wall time to wait for a track sample before the run stops with a fault, s [0.1, 3600.0].
     start_timeout: 30.0  # realtime: wait this long for the graph to connect, s [1.0, 600.0]. read-only.

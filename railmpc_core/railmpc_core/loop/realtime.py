@@ -29,7 +29,7 @@ class RealtimeLimits:
     """command_timeout: s of wall time a command stays valid; track_hold: samples w may be held."""
 
     command_timeout: float = 0.01
-    track_hold: int = 20
+    track_hold: int = 100
 
 
 class RealtimeTicker:
