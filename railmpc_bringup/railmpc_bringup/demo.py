@@ -165,9 +165,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: Any) -> None:
-    """Entry point of the group railmpc.cli_commands: adds `railmpc demo`."""
+    """Entry point of the group railmpc.cli_commands: adds `railmpc demo` (needs ROS 2 only to run)."""
     parser = subparsers.add_parser(
-        "demo", help="the main job: passive, skyhook and MPC on the ROS graph, recorded and analysed"
+        "demo", help="the main job: passive, skyhook and MPC on the ROS graph, recorded and analysed", needs_ros=True
     )
     add_arguments(parser)
     parser.set_defaults(func=cmd_demo)

@@ -446,11 +446,12 @@ def cmd_up(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
-    """Entry point of the group railmpc.cli_commands: adds `railmpc up`."""
+    """Entry point of the group railmpc.cli_commands: adds `railmpc up` (needs ROS 2 only to run)."""
     parser = subparsers.add_parser(
         "up",
         help="run the ROS 2 node graph (separate processes) and summarise it",
         description=__doc__.split("\n\n")[0] if __doc__ else None,
+        needs_ros=True,
     )
     add_arguments(parser)
     parser.set_defaults(func=cmd_up)

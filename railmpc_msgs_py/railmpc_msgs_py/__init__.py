@@ -1,5 +1,7 @@
-"""railmpc_msgs_py: the railmpc topic contract (see `railmpc_msgs_py.contract`) and its validated
-conversions (`railmpc_msgs_py.convert`). Nodes build and read messages only through this package."""
+"""railmpc_msgs_py: the railmpc topic contract (`railmpc_msgs_py.contract`), its validated conversions
+(`railmpc_msgs_py.convert`), node parameters as data (`railmpc_msgs_py.params`) and the node runtime
+(`railmpc_msgs_py.runtime`). Nodes build and read messages only through this package.
 
-from railmpc_msgs_py.contract import *  # noqa: F403
-from railmpc_msgs_py.convert import *  # noqa: F403
+Importing the package imports nothing else: `railmpc_msgs_py.params` (what `railmpc up` registers its
+options from) stays importable where ROS 2 is not installed; the other modules need rclpy.
+"""

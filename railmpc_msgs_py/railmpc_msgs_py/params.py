@@ -6,6 +6,9 @@ the controller, the track, the mode). A run-time change is refused, with a reaso
 when it is read-only, out of range, not finite, or not one of the allowed choices; the node then keeps
 its old value (rclpy applies nothing from a refused set). The shipped YAML (ros2_ws/params/railmpc.yaml)
 carries the same defaults; a test checks that it matches the specs.
+
+ParamSpec itself is plain data: rcl_interfaces and rclpy are imported only by `ParamSpec.descriptor` and
+`declare`, so the specs (and the `railmpc up` options built from them) load where ROS 2 is not installed.
 """
 
 from __future__ import annotations
@@ -13,12 +16,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException
-from rclpy.node import Node
-from rclpy.parameter import Parameter
+if TYPE_CHECKING:
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
 
 Value = bool | int | float | str
 
@@ -36,6 +39,9 @@ class ParamSpec:
     choices: Sequence[str] | None = None
 
     def descriptor(self) -> ParameterDescriptor:
+        """The ROS ParameterDescriptor: description, read_only, range, allowed choices."""
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
         d = ParameterDescriptor(name=self.name, description=self.description, read_only=self.read_only)
         if self.choices:
             d.additional_constraints = f"one of: {', '.join(self.choices)}"
@@ -66,6 +72,9 @@ def declare(
     Values from the parameter file or command line are checked like run-time changes; a bad start value
     raises ValueError (the node refuses to start). `on_change(name, value)` runs after an accepted change.
     """
+    from rcl_interfaces.msg import SetParametersResult
+    from rclpy.exceptions import InvalidParameterTypeException
+
     by_name = {s.name: s for s in specs}
     values: dict[str, Any] = {}
     for s in specs:

@@ -2,7 +2,8 @@
 
 Each `register_*` adds one subparser whose default `func(args) -> int` runs the command. The modules
 doing the work are imported only when the command runs, so `railmpc --help` stays fast and
-`railmpc analyse` never imports ROS.
+`railmpc analyse` never imports ROS; `replay` is registered with `needs_ros=True` (railmpc_core.cli.common):
+without rclpy it is one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ def register_replay(subparsers: Any) -> None:
         "replay",
         help="re-publish a recorded run's topics (original timing, a rate factor, or lock-step)",
         description="Re-publish the messages of a recorded run (.mcap) with their original timing.",
+        needs_ros=True,
     )
     add_arguments(parser)
     parser.set_defaults(func=_run_replay)

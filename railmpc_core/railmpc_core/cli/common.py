@@ -1,33 +1,65 @@
 """What every `railmpc` subcommand shares: vehicle/controller options, output, and errors.
 
 Every subcommand prints a human table by default and one JSON object on stdout with --json.
-A usage or configuration error is one line on stderr naming the bad value and its source; exit 2.
+A usage or configuration error is one line on stderr naming the bad value and its source; exit 2
+(railmpc_core.errors.EXIT_USAGE). A subcommand that needs ROS 2 is registered with `needs_ros=True`: its
+options are known everywhere, but where rclpy cannot be imported, running it (or asking its --help) is
+that one line, saying what is missing and how to get it.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import sys
+from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
 from railmpc_core.controllers.mpc import add_mpc_options, mpc_config_from_args
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
-from railmpc_core.errors import ConfigError
+from railmpc_core.errors import EXIT_USAGE, ConfigError
 from railmpc_core.params import VehicleParams, load_params
 
-USAGE_ERROR = 2
+ROS_HINT = "`make setup` in the railmpc tree installs it into .venv and builds ros2_ws"
+
+
+def ros_missing() -> str | None:
+    """Why rclpy cannot be imported in this process (the ImportError's text), or None when it can."""
+    try:
+        importlib.import_module("rclpy")
+    except ImportError as exc:
+        return str(exc)
+    return None
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse with usage errors as one line on stderr and exit status 2."""
+    """argparse with usage errors as one line on stderr and exit status EXIT_USAGE.
+
+    needs_ros: the command runs the ROS 2 graph; parsing its arguments first checks that rclpy imports.
+    """
+
+    def __init__(self, *args: Any, needs_ros: bool = False, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.needs_ros = needs_ros
+
+    # argparse calls this for a subcommand's own arguments, so the check runs before its --help or its errors.
+    # (typeshed spells the signature as three overloads; this one accepts all of them.)
+    def parse_known_args(  # type: ignore[override]
+        self, args: Sequence[str] | None = None, namespace: Any = None
+    ) -> tuple[Any, list[str]]:
+        if self.needs_ros:
+            reason = ros_missing()
+            if reason is not None:
+                self.error(f"needs ROS 2, but rclpy cannot be imported here ({reason}); {ROS_HINT}")
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> NoReturn:
         sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(USAGE_ERROR)
+        raise SystemExit(EXIT_USAGE)
 
 
 def finite_float(text: str) -> float:
@@ -87,11 +119,11 @@ def emit(args: argparse.Namespace, data: dict[str, Any], table: str) -> None:
 
 def fail(message: str) -> int:
     sys.stderr.write(f"railmpc: error: {message}\n")
-    return USAGE_ERROR
+    return EXIT_USAGE
 
 
 def run_guarded(func: Any, args: argparse.Namespace) -> int:
-    """Run a subcommand; a ConfigError becomes one line on stderr and exit status 2."""
+    """Run a subcommand; a ConfigError becomes one line on stderr and exit status EXIT_USAGE."""
     try:
         return int(func(args))
     except ConfigError as exc:

@@ -4,6 +4,10 @@ Built-in subcommands are registered from the modules listed in BUILTIN; other pa
 orchestrator, the recorder's analyser and replay) add theirs through the entry-point group
 `railmpc.cli_commands`, each entry point a callable `register(subparsers)` that adds one subparser
 with `func(args) -> int` as its default.
+
+Registering must not import rclpy: the analysis and design commands (predict, simulate, compare, gain,
+paper, bench lmi, analyse) run where ROS 2 is not installed. A command that needs ROS adds its parser
+with `needs_ros=True` (see `railmpc_core.cli.common.ArgumentParser`), and imports rclpy when it runs.
 """
 
 from __future__ import annotations
