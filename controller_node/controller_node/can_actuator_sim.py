@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
+from railmpc_core.errors import EXIT_FAILED
 
 from controller_node.can_protocol import (
     COMMAND_OFFSET,
@@ -236,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
     dead = [t.name for t in sim.threads if not t.is_alive()]
     print(f"can_actuator_sim: {', '.join(dead)} stopped ({sim.report_error or 'see above'})", file=sys.stderr)
-    return 1
+    return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from typing import Any
 
 from railmpc_core.cli.common import ArgumentParser, finite_float
 from railmpc_core.controllers.factory import make_controller
-from railmpc_core.errors import ConfigError
+from railmpc_core.errors import EXIT_FAILED, ConfigError
 from railmpc_core.params import load_params
 from railmpc_core.predict import predict_rms
 from railmpc_core.report import ACC_KEYS, END_KEYS, format_table
@@ -102,7 +102,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return run_demo(args)
     except (RuntimeError, FileNotFoundError, LogError) as exc:
         sys.stderr.write(f"railmpc demo: error: {exc}\n")
-        return 1
+        return EXIT_FAILED
 
 
 def run_demo(args: argparse.Namespace) -> int:

@@ -35,12 +35,12 @@ from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from railmpc_core.arrays import Vector
+from railmpc_core.errors import EXIT_USAGE
 from railmpc_core.measurement import N_MEASUREMENTS
 from railmpc_core.report import DEFAULT_BATCHES, RmsResult, format_table, rms_of_run
 
 NS_PER_S = 1_000_000_000
 DEFAULT_SKIP = 5.0  # s, as `railmpc simulate`
-USAGE_ERROR = 2
 ROLES = ("vehicle", "actuator", "suspension")
 
 
@@ -322,7 +322,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_command(args: argparse.Namespace) -> int:
     if not (args.skip >= 0 and np.isfinite(args.skip)):
         sys.stderr.write(f"railmpc analyse: error: --skip {args.skip} must be a finite number >= 0\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     overrides = {"vehicle": args.vehicle_topic, "actuator": args.actuator_topic, "suspension": args.suspension_topic}
     runs: list[RunSeries] = []
     rows: list[tuple[str, dict[str, Any]]] = []
@@ -337,7 +337,7 @@ def run_command(args: argparse.Namespace) -> int:
             rows.append((f"{run.label} ({Path(path).name})", run_json(run, rms, args.skip)))
     except LogError as exc:
         sys.stderr.write(f"railmpc analyse: error: {exc}\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     figures: list[str] = []
     if args.plot:
         from recorder.figures import write_figures
@@ -346,7 +346,7 @@ def run_command(args: argparse.Namespace) -> int:
             figures = [str(p) for p in write_figures(runs, Path(args.plot), args.skip)]
         except OSError as exc:
             sys.stderr.write(f"railmpc analyse: error: --plot {args.plot!r}: {exc.strerror or exc}\n")
-            return USAGE_ERROR
+            return EXIT_USAGE
     if args.json:
         print(json.dumps({"runs": [data for _, data in rows], "figures": figures}))
     else:

@@ -33,6 +33,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from railmpc_core.errors import EXIT_FAILED, EXIT_USAGE
+
 from recorder.mcap_writer import (
     DEFAULT_CHUNK_SIZE,
     DEFAULT_MAX_CHUNK_AGE,
@@ -44,8 +46,6 @@ from recorder.msg_definitions import MessageDefinitionCache, split_type_name
 from recorder.run_config import collect_run_config
 from recorder.topics import DIAGNOSTICS, TopicSpec, contract_roles, contract_topics
 
-USAGE_ERROR = 2
-WRITE_ERROR = 1
 DEFAULT_DEPTH = 1000  # subscription history: a slow moment in the recorder must not drop 1 kHz messages
 POLL_PERIOD = 0.1  # s: chunk age check and publisher matching
 DRAIN_PERIOD = 0.002  # s between two takes of the queued messages
@@ -363,7 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
     except (ValueError, RecordingError) as exc:
         sys.stderr.write(f"record: error: {exc}\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
 
     rclpy.init(args=full_argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("railmpc_recorder")
@@ -398,7 +398,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rclpy.try_shutdown()  # type: ignore[attr-defined]
     if recorder.error is not None:
         sys.stderr.write(f"record: error: {recorder.error}\n")
-        return WRITE_ERROR
+        return EXIT_FAILED
     return 0
 
 

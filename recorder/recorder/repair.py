@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from railmpc_core.errors import EXIT_USAGE
+
 from recorder.analyse import LogError, read_log
 from recorder.mcap_writer import McapWriter, RecordingError, parse_qos_yaml
 
@@ -50,7 +52,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         counts = repair(args.source, args.target)
     except (LogError, RecordingError) as exc:
         sys.stderr.write(f"repair: error: {exc}\n")
-        return 2
+        return EXIT_USAGE
     print(f"{args.target}: {sum(counts.values())} messages " + ", ".join(f"{t} {n}" for t, n in counts.items()))
     return 0
 

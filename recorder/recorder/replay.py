@@ -26,11 +26,11 @@ from typing import Any
 
 import numpy as np
 import yaml
+from railmpc_core.errors import EXIT_USAGE
 
 from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
 from recorder.topics import TopicSpec
 
-USAGE_ERROR = 2
 NS_PER_S = 1_000_000_000
 DEFAULT_LOOKAHEAD = 8
 DEFAULT_STEP_TOPIC = "/railmpc/step"
@@ -134,13 +134,13 @@ def _contract_defaults() -> tuple[str, str, int]:
 def run_command(args: argparse.Namespace) -> int:
     if not (args.rate > 0 and np.isfinite(args.rate)):
         sys.stderr.write(f"railmpc replay: error: --rate {args.rate} must be a positive number\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     step_topic, track_topic, lookahead = _contract_defaults()
     step_topic = args.step_topic or step_topic
     lookahead = lookahead if args.lookahead is None else args.lookahead
     if lookahead < 0:
         sys.stderr.write(f"railmpc replay: error: --lookahead {lookahead} must be >= 0\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     topics = args.topics or ([track_topic] if args.lockstep else None)
     try:
         contents = read_log(args.run, topics=topics)
@@ -150,7 +150,7 @@ def run_command(args: argparse.Namespace) -> int:
         stamps = _stamp_of(contents, messages) if args.lockstep else {}
     except LogError as exc:
         sys.stderr.write(f"railmpc replay: error: {exc}\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     return publish(plan, messages, contents, args, stamps, step_topic, lookahead)
 
 
