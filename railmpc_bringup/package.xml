@@ -12,7 +12,10 @@
   <exec_depend>track_node</exec_depend>
   <exec_depend>sim_node</exec_depend>
   <exec_depend>controller_node</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>recorder</exec_depend>
+  <exec_depend>railmpc_core</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
