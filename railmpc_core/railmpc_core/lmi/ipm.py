@@ -339,141 +339,195 @@ class LmiProblem:
 
         Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed."""
         t_start = time.perf_counter()
-        q, f0, groups, tperm = self.q, self.f0, self.groups, self.tperm
-        fd, fdt = self.fd_sp, self.fdt_sp  # adjoint: fd @ flat; operator: fdt @ v
-        m, nbuf, ntot = self.m, self.N, self.ntot
         if warm is None:
-            v = np.zeros(m)
-            sz = np.stack([init * self.start_scale, init * self.start_scale_inv])
+            it = _Iterate(self, np.zeros(self.m), np.stack([init * self.start_scale, init * self.start_scale_inv]))
         else:
-            v = warm.v.copy()
-            sz = np.stack([warm.S, warm.Z])
+            it = _Iterate(self, warm.v.copy(), np.stack([warm.S, warm.Z]))
         mu0 = math.nan
         captured: WarmPoint | None = None
-        f0n = 1.0 + float(np.linalg.norm(f0))
-        qn = 1.0 + float(np.linalg.norm(q))
         status, n_iter = "max_iter", 0
-        pobj = dobj = pres = dres = math.nan
-        wz = np.empty((2, nbuf))  # [S^-1, Z]
-        d = np.empty((2, nbuf))  # [dS, dZ]
-        tmp = np.empty(nbuf)
-        steps = np.empty((2, 1))
-        # per-group views of the flat buffers (created once; the buffers are updated in place)
-        sz4 = [sz[:, g.sl].reshape(g.shape2) for g in groups]
-        d4 = [d[:, g.sl].reshape(g.shape2) for g in groups]
-        w3 = [wz[0, g.sl].reshape(g.shape1) for g in groups]
-        t3 = [tmp[g.sl].reshape(g.shape1) for g in groups]
-        z3 = [x[1] for x in sz4]
-        ds3, dz3 = [x[0] for x in d4], [x[1] for x in d4]
-        ci: list[Matrix] = [np.empty(g.shape2) for g in groups]  # [chol(S)^-1, chol(Z)^-1] per group
-
-        def wprod(a3: Sequence[Matrix], b3: Sequence[Matrix]) -> Matrix:
-            """Flat buffer of A_b B_b W_b for every block."""
-            for a, b, w, t in zip(a3, b3, w3, t3, strict=True):
-                np.matmul(a @ b, w, out=t)
-            return tmp
-
-        def max_steps(fraction: float) -> tuple[float, float]:
-            """Step lengths (fraction of the largest, at most 1) keeping S and Z positive definite."""
-            lam: Vector | None = None
-            for c, dd in zip(ci, d4, strict=True):
-                lg = np.linalg.eigvalsh(c @ dd @ np.swapaxes(c, -1, -2))[..., 0].min(axis=1)
-                lam = lg if lam is None else np.minimum(lam, lg)
-            assert lam is not None
-            lp, ld = float(lam[0]), float(lam[1])
-            return (min(1.0, fraction / -lp) if lp < 0 else 1.0), (min(1.0, fraction / -ld) if ld < 0 else 1.0)
-
-        s, z = sz[0], sz[1]
-        rp = f0 + fdt @ v - s  # updated as rp (1 - a_p), recomputed before declaring convergence
-        rd = q - fd @ z
-        exact = True
-        n_small = 0
-        ap = ad = 1.0
+        pr = _Progress(math.nan, math.nan, math.nan, math.nan, math.nan, math.nan)
         while n_iter < max_iter:
-            mu = float(s @ z) / ntot
+            pr = it.progress()
             if n_iter == 0:
-                mu0 = mu
+                mu0 = pr.mu
             n_iter += 1
-            if warm_mu > 0 and captured is None and mu <= warm_mu * mu0:
-                captured = WarmPoint(v.copy(), s.copy(), z.copy())
-            pobj = float(q @ v)
-            dobj = -float(f0 @ z)
-            pres = math.sqrt(float(rp @ rp)) / f0n
-            dres = math.sqrt(float(rd @ rd)) / qn
-            gap = abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj))
-            if sign_exit > 0 and exact:
-                if dobj > sign_exit and dres < sign_exit:
-                    status = "positive"
-                    break
-                if pobj < -sign_exit and pres <= tol:
-                    status = "negative"
-                    break
-            if stall_exit and (n_small >= STALL_STEPS and pres > STALL_PRES or mu > 10.0 * mu0):
-                status = "stalled"
-                captured = WarmPoint(v.copy(), s.copy(), z.copy())
+            if warm_mu > 0 and captured is None and pr.mu <= warm_mu * mu0:
+                captured = it.warm_point()
+            sign = pr.sign(tol, sign_exit)
+            if sign is not None and it.exact:
+                status = sign
                 break
-            if (gap <= tol and pres <= tol and dres <= DRES_FACTOR * tol) or (sign_exit > 0 and not exact and (
-                    (dobj > sign_exit and dres < sign_exit) or (pobj < -sign_exit and pres <= tol))):
-                if exact:
+            if stall_exit and (it.n_small >= STALL_STEPS and pr.pres > STALL_PRES or pr.mu > 10.0 * mu0):
+                status, captured = "stalled", it.warm_point()
+                break
+            if pr.converged(tol) or sign is not None:  # on the updated rp: recompute it before deciding
+                if it.exact:
                     status = "optimal"
                     break
-                rp = f0 + fdt @ v - s
-                rd = q - fd @ z
-                exact = True
+                it.recompute_residuals()
                 n_iter -= 1
                 continue
-            exact = False
+            it.exact = False
             if time_limit_s is not None and time.perf_counter() - t_start > time_limit_s:
                 status = "timeout"
                 break
-            try:
-                for i, x in enumerate(sz4):
-                    c = ci[i] = np.linalg.inv(np.linalg.cholesky(x))
-                    np.matmul(np.swapaxes(c[0], -1, -2), c[0], out=w3[i])
-            except np.linalg.LinAlgError:
+            step = it.direction(pr.mu, step_fraction, first=n_iter == 1)
+            if step is None:
                 status = "numerical_error"
                 break
-            wz[1] = z
-            schur = self.schur(wz)
-            cf = _factor(schur)
-            if cf is None:
-                status = "numerical_error"
-                break
-            sinv = wz[0]
-
-            zrw = fd @ wprod(z3, [rp[g.sl].reshape(g.shape1) for g in groups])
-            # predictor: Rc = -ZS, Rc W = -Z: rhs -rd - <F, Z rp W> - <F, Z> = -q - <F, Z rp W>
-            dv = _solve_schur(cf, schur, -q - zrw)
-            d[0] = rp + fdt @ dv
-            zdw = wprod(z3, ds3)
-            d[1] = -z - 0.5 * (zdw + zdw[tperm])
-            if n_iter == 1:
-                apa, ada = max_steps(step_fraction)
-            else:  # the last step lengths: saves one eigenvalue computation per iteration (same median count)
-                apa, ada = ap, ad
-            mu_aff = float((s + apa * d[0]) @ (z + ada * d[1])) / ntot
-            sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
-            # corrector: Rc W = sigma mu W - Z - dZa dSa W
-            e = wprod(dz3, ds3).copy()
-            smw = sigma * mu * sinv - z
-            dv = _solve_schur(cf, schur, fd @ (smw - e) - rd - zrw)
-            d[0] = rp + fdt @ dv
-            e += wprod(z3, ds3)
-            d[1] = smw - 0.5 * (e + e[tperm])
-            ap, ad = max_steps(step_fraction)
+            dv, predictor = step
             if log is not None:
-                log.append((mu, pres, dres, gap, ap, ad, apa, ada, sigma))
-            n_small = n_small + 1 if ap < STALL_STEP else 0
-            v = v + ap * dv
-            steps[0, 0], steps[1, 0] = ap, ad
-            sz += steps * d
-            rp *= 1.0 - ap  # exact: dS = rp + A(dv) is formed explicitly
-            rd = q - fd @ z  # A*(dZ) = rd holds only as well as the (nearly singular) Schur system is solved
-            if not math.isfinite(float(v @ v)):
+                log.append((pr.mu, pr.pres, pr.dres, pr.gap, it.ap, it.ad, *predictor))
+            if not it.take_step(dv):
                 status = "numerical_error"
                 break
-        return IpmResult(v=v, status=status, iterations=n_iter, pobj=pobj, dobj=dobj, pres=pres, dres=dres,
-                         warm=captured)
+        return IpmResult(v=it.v, status=status, iterations=n_iter, pobj=pr.pobj, dobj=pr.dobj, pres=pr.pres,
+                         dres=pr.dres, warm=captured)
+
+
+@dataclass(frozen=True)
+class _Progress:
+    """Where an iterate stands: mu = <S, Z> / sum n_b, objectives q'v and -<F0, Z>, the relative residuals
+    |rp| / (1 + |F0|) and |rd| / (1 + |q|), and the relative gap |pobj - dobj| / (1 + |pobj| + |dobj|)."""
+
+    mu: float
+    pobj: float
+    dobj: float
+    pres: float
+    dres: float
+    gap: float
+
+    def converged(self, tol: float) -> bool:
+        return self.gap <= tol and self.pres <= tol and self.dres <= DRES_FACTOR * tol
+
+    def sign(self, tol: float, sign_exit: float) -> str | None:
+        """The sign of the optimal value once it is settled (sign_exit > 0): "positive" or "negative"; else None."""
+        if sign_exit > 0:
+            if self.dobj > sign_exit and self.dres < sign_exit:
+                return "positive"
+            if self.pobj < -sign_exit and self.pres <= tol:
+                return "negative"
+        return None
+
+
+class _Iterate:
+    """The iterate (v, S, Z) of one LmiProblem.solve, its residuals, and the flat work buffers with their
+    per-group views (created once; the buffers are updated in place)."""
+
+    def __init__(self, problem: LmiProblem, v: Vector, sz: Matrix) -> None:
+        self.p = problem
+        groups, nbuf = problem.groups, problem.N
+        self.v, self.sz = v, sz
+        self.s, self.z = sz[0], sz[1]
+        self.wz = np.empty((2, nbuf))  # [S^-1, Z]
+        self.d = np.empty((2, nbuf))  # [dS, dZ]
+        self.tmp = np.empty(nbuf)
+        self.steps = np.empty((2, 1))
+        sz4 = self.sz4 = [sz[:, g.sl].reshape(g.shape2) for g in groups]
+        d4 = self.d4 = [self.d[:, g.sl].reshape(g.shape2) for g in groups]
+        self.w3 = [self.wz[0, g.sl].reshape(g.shape1) for g in groups]
+        self.t3 = [self.tmp[g.sl].reshape(g.shape1) for g in groups]
+        self.z3 = [x[1] for x in sz4]
+        self.ds3, self.dz3 = [x[0] for x in d4], [x[1] for x in d4]
+        self.ci: list[Matrix] = [np.empty(g.shape2) for g in groups]  # [chol(S)^-1, chol(Z)^-1] per group
+        self.f0n = 1.0 + float(np.linalg.norm(problem.f0))
+        self.qn = 1.0 + float(np.linalg.norm(problem.q))
+        self.recompute_residuals()
+        self.n_small = 0  # primal steps below STALL_STEP in a row
+        self.ap = self.ad = 1.0  # the last step lengths
+
+    def recompute_residuals(self) -> None:
+        """rp = F(v) - S (between recomputations updated as rp (1 - a_p)) and rd = q - <F, Z>."""
+        p = self.p
+        self.rp = p.f0 + p.fdt_sp @ self.v - self.s
+        self.rd = p.q - p.fd_sp @ self.z
+        self.exact = True
+
+    def progress(self) -> _Progress:
+        p = self.p
+        mu = float(self.s @ self.z) / p.ntot
+        pobj = float(p.q @ self.v)
+        dobj = -float(p.f0 @ self.z)
+        pres = math.sqrt(float(self.rp @ self.rp)) / self.f0n
+        dres = math.sqrt(float(self.rd @ self.rd)) / self.qn
+        return _Progress(mu, pobj, dobj, pres, dres, abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj)))
+
+    def warm_point(self) -> WarmPoint:
+        return WarmPoint(self.v.copy(), self.s.copy(), self.z.copy())
+
+    def wprod(self, a3: Sequence[Matrix], b3: Sequence[Matrix]) -> Matrix:
+        """Flat buffer of A_b B_b W_b for every block."""
+        for a, b, w, t in zip(a3, b3, self.w3, self.t3, strict=True):
+            np.matmul(a @ b, w, out=t)
+        return self.tmp
+
+    def max_steps(self, fraction: float) -> tuple[float, float]:
+        """Step lengths (fraction of the largest, at most 1) keeping S and Z positive definite."""
+        lam: Vector | None = None
+        for c, dd in zip(self.ci, self.d4, strict=True):
+            lg = np.linalg.eigvalsh(c @ dd @ np.swapaxes(c, -1, -2))[..., 0].min(axis=1)
+            lam = lg if lam is None else np.minimum(lam, lg)
+        assert lam is not None
+        lp, ld = float(lam[0]), float(lam[1])
+        return (min(1.0, fraction / -lp) if lp < 0 else 1.0), (min(1.0, fraction / -ld) if ld < 0 else 1.0)
+
+    def schur_factor(self) -> tuple[Matrix, Matrix] | None:
+        """W = S^-1 (and the inverse Cholesky factors of S, Z), then the Schur matrix M and its Cholesky
+        factor; None when a factorisation fails."""
+        try:
+            for i, x in enumerate(self.sz4):
+                c = self.ci[i] = np.linalg.inv(np.linalg.cholesky(x))
+                np.matmul(np.swapaxes(c[0], -1, -2), c[0], out=self.w3[i])
+        except np.linalg.LinAlgError:
+            return None
+        self.wz[1] = self.z
+        schur = self.p.schur(self.wz)
+        cf = _factor(schur)
+        return None if cf is None else (schur, cf)
+
+    def direction(self, mu: float, step_fraction: float, first: bool) -> tuple[Vector, tuple[float, ...]] | None:
+        """Mehrotra's predictor-corrector direction: dv, with dS, dZ in self.d and the step lengths in self.ap,
+        self.ad; also (predictor step lengths, sigma). None when a factorisation fails."""
+        factors = self.schur_factor()
+        if factors is None:
+            return None
+        schur, cf = factors
+        p, d, s, z = self.p, self.d, self.s, self.z
+        fd, fdt, tperm = p.fd_sp, p.fdt_sp, p.tperm  # adjoint: fd @ flat; operator: fdt @ v
+        sinv = self.wz[0]
+        zrw = fd @ self.wprod(self.z3, [self.rp[g.sl].reshape(g.shape1) for g in p.groups])
+        # predictor: Rc = -ZS, Rc W = -Z: rhs -rd - <F, Z rp W> - <F, Z> = -q - <F, Z rp W>
+        dv = _solve_schur(cf, schur, -p.q - zrw)
+        d[0] = self.rp + fdt @ dv
+        zdw = self.wprod(self.z3, self.ds3)
+        d[1] = -z - 0.5 * (zdw + zdw[tperm])
+        if first:
+            apa, ada = self.max_steps(step_fraction)
+        else:  # the last step lengths: saves one eigenvalue computation per iteration (same median count)
+            apa, ada = self.ap, self.ad
+        mu_aff = float((s + apa * d[0]) @ (z + ada * d[1])) / p.ntot
+        sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
+        # corrector: Rc W = sigma mu W - Z - dZa dSa W
+        e = self.wprod(self.dz3, self.ds3).copy()
+        smw = sigma * mu * sinv - z
+        dv = _solve_schur(cf, schur, fd @ (smw - e) - self.rd - zrw)
+        d[0] = self.rp + fdt @ dv
+        e += self.wprod(self.z3, self.ds3)
+        d[1] = smw - 0.5 * (e + e[tperm])
+        self.ap, self.ad = self.max_steps(step_fraction)
+        return dv, (apa, ada, sigma)
+
+    def take_step(self, dv: Vector) -> bool:
+        """v += a_p dv, S += a_p dS, Z += a_d dZ and the residuals; False when v is no longer finite."""
+        ap, ad = self.ap, self.ad
+        self.n_small = self.n_small + 1 if ap < STALL_STEP else 0
+        self.v = self.v + ap * dv
+        self.steps[0, 0], self.steps[1, 0] = ap, ad
+        self.sz += self.steps * self.d
+        self.rp *= 1.0 - ap  # exact: dS = rp + A(dv) is formed explicitly
+        self.rd = self.p.q - self.p.fd_sp @ self.z  # A*(dZ) = rd holds only as well as M dv = b is solved
+        return math.isfinite(float(self.v @ self.v))
 
 
 def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter: int = 60,
