@@ -68,30 +68,24 @@ def verified(solver: LmiMpcSolver, x0: np.ndarray, r: Any) -> bool:
     return min(margins.values(), default=0.0) >= -1e-6 and r.alpha2 >= floor * (1 - 1e-6)
 
 
-def run_bench(args: argparse.Namespace) -> dict[str, Any]:
-    p = vehicle_params(args)
-    model = discrete_model(p)
-    wvar = white_noise_intensity(p) / p.sample_time
-    cfg = LmiConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
-    solver = LmiMpcSolver(model, cfg, w_variance=wvar)
-    states = bench_states(solver, wvar, args.states, args.seed)
-    out: dict[str, Any] = {"states": len(states), "seed": args.seed, "scales": list(SCALES),
-                           "constraints": {"u_max_N": cfg.u_max, "defl_max_m": cfg.defl_max, "wbar": cfg.wbar,
-                                           "gamma2": cfg.gamma2}}
-    # certificate path: every state whose oracle point passes (19)-(20), timed from outside, repeated
-    cert_states = [x for x in states if float(x @ solver.oracle.X @ x) + solver.g2w2 <= solver.alpha2_bound]
-    binding = [x for x in states if float(x @ solver.oracle.X @ x) + solver.g2w2 > solver.alpha2_bound]
-    out["binding_fraction"] = len(binding) / len(states)
+def bench_certificate(solver: LmiMpcSolver, states: list[np.ndarray], repeat: int) -> dict[str, Any]:
+    """The certificate path on `states` (its oracle point passes (19)-(20)), each timed `repeat` times from
+    outside (us); a success when the gain came from the certificate."""
     lat_us: list[float] = []
     ok = 0
-    for x in cert_states:
-        for _ in range(args.repeat):
+    for x in states:
+        for _ in range(repeat):
             t = time.perf_counter()
             r = solver.solve(x)
             lat_us.append((time.perf_counter() - t) * 1e6)
         ok += r.path == "certificate"
-    out["certificate"] = summary(lat_us, ok, len(cert_states), "us")
-    # SDP path, default backend, every binding state
+    return summary(lat_us, ok, len(states), "us")
+
+
+def bench_sdp(solver: LmiMpcSolver,
+              binding: list[np.ndarray]) -> tuple[dict[str, Any], list[float], list[float | None]]:
+    """The SDP path of the default backend on every binding state: its summary, the wall latencies (ms) and
+    alpha^2 of each verified solve (None where it was not), the reference of the other backends."""
     lat, ok = [], 0
     lat_feasible: list[float] = []
     cpu: list[float] = []  # thread CPU time: the same solves without the waits for the other processes' CPU
@@ -113,36 +107,72 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
             lat_feasible.append(lat[-1])
     infeasible = statuses.get("infeasible", 0)  # certified by the phase-1 problem (dual bound of t > 0)
     feasible = len(binding) - infeasible
-    sdp = {DEFAULT_BACKEND: {**summary(lat, ok, len(binding), "ms"),
-                             "iterations_p50": pct([float(i) for i in iters], 50), "statuses": statuses,
-                             "certified_infeasible": infeasible,
-                             "p50_feasible_ms": pct(lat_feasible, 50), "p99_feasible_ms": pct(lat_feasible, 99),
-                             "max_feasible_ms": max(lat_feasible) if lat_feasible else math.nan,
-                             "p50_cpu_ms": pct(cpu, 50), "p99_cpu_ms": pct(cpu, 99),
-                             "success_rate_feasible": ok / feasible if feasible else math.nan}}
+    out = {**summary(lat, ok, len(binding), "ms"),
+           "iterations_p50": pct([float(i) for i in iters], 50), "statuses": statuses,
+           "certified_infeasible": infeasible,
+           "p50_feasible_ms": pct(lat_feasible, 50), "p99_feasible_ms": pct(lat_feasible, 99),
+           "max_feasible_ms": max(lat_feasible) if lat_feasible else math.nan,
+           "p50_cpu_ms": pct(cpu, 50), "p99_cpu_ms": pct(cpu, 99),
+           "success_rate_feasible": ok / feasible if feasible else math.nan}
+    return out, lat, ref_alpha
+
+
+def bench_reference(solver: LmiMpcSolver, w_variance: float, backend: str, states: list[np.ndarray],
+                    ref_alpha: list[float | None]) -> dict[str, Any]:
+    """A reference backend on `states` (ms); a success when it is verified and its alpha^2 is within 1e-4
+    of the default backend's (`ref_alpha`, one per state)."""
+    cfg = solver.config
+    ref = LmiMpcSolver(solver.model, LmiConfig(u_max=cfg.u_max, defl_max=cfg.defl_max, backend=backend),
+                       w_variance=w_variance)
+    lat_b, ok_b = [], 0
+    for x, a_ref in zip(states, ref_alpha, strict=True):
+        ref.reset()
+        t = time.perf_counter()
+        r = ref.solve(x)
+        lat_b.append((time.perf_counter() - t) * 1e3)
+        if verified(ref, x, r) and a_ref is not None and r.alpha2 is not None:
+            ok_b += abs(r.alpha2 / a_ref - 1) <= 1e-4
+    return summary(lat_b, ok_b, len(states), "ms")
+
+
+def bench_baseline(solver: LmiMpcSolver, states: list[np.ndarray]) -> dict[str, Any]:
+    """(17)-(20) exactly as printed, cvxpy + Clarabel, on `states` (ms); a success when it is optimal."""
+    cfg = solver.config
+    base = CvxpyPaperBaseline(solver.model, solver.perf, cfg.gamma2, cfg.wbar, solver.inputs, solver.states)
+    lat_b, ok_b = [], 0
+    for x in states:
+        rb = base.solve(x)
+        lat_b.append(rb.solve_ms)
+        ok_b += rb.status == "optimal"
+    return {**summary(lat_b, ok_b, len(states), "ms"), "note": "(17)-(20) as printed, cvxpy+Clarabel"}
+
+
+def run_bench(args: argparse.Namespace) -> dict[str, Any]:
+    p = vehicle_params(args)
+    model = discrete_model(p)
+    wvar = white_noise_intensity(p) / p.sample_time
+    cfg = LmiConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
+    solver = LmiMpcSolver(model, cfg, w_variance=wvar)
+    states = bench_states(solver, wvar, args.states, args.seed)
+    out: dict[str, Any] = {"states": len(states), "seed": args.seed, "scales": list(SCALES),
+                           "constraints": {"u_max_N": cfg.u_max, "defl_max_m": cfg.defl_max, "wbar": cfg.wbar,
+                                           "gamma2": cfg.gamma2}}
+    # certificate path: every state whose oracle point passes (19)-(20), timed from outside, repeated
+    cert_states = [x for x in states if float(x @ solver.oracle.X @ x) + solver.g2w2 <= solver.alpha2_bound]
+    binding = [x for x in states if float(x @ solver.oracle.X @ x) + solver.g2w2 > solver.alpha2_bound]
+    out["binding_fraction"] = len(binding) / len(states)
+    out["certificate"] = bench_certificate(solver, cert_states, args.repeat)
+    # SDP path, default backend, every binding state; the reference backends on the first k of them
+    default, lat, ref_alpha = bench_sdp(solver, binding)
     k = min(args.reference_states, len(binding))
-    sdp[DEFAULT_BACKEND + "_first_k"] = summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")
+    sdp = {DEFAULT_BACKEND: default,
+           DEFAULT_BACKEND + "_first_k": summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")}
     for name in args.backends:
-        ref = LmiMpcSolver(model, LmiConfig(u_max=cfg.u_max, defl_max=cfg.defl_max, backend=name), w_variance=wvar)
         kk = min(k, args.scs_states) if name == "scs" else k
-        lat_b, ok_b = [], 0
-        for x, a_ref in zip(binding[:kk], ref_alpha[:kk], strict=True):
-            ref.reset()
-            t = time.perf_counter()
-            r = ref.solve(x)
-            lat_b.append((time.perf_counter() - t) * 1e3)
-            if verified(ref, x, r) and a_ref is not None and r.alpha2 is not None:
-                ok_b += abs(r.alpha2 / a_ref - 1) <= 1e-4
-        sdp[name] = summary(lat_b, ok_b, kk, "ms")
+        sdp[name] = bench_reference(solver, wvar, name, binding[:kk], ref_alpha[:kk])
     out["sdp"] = sdp
     if not args.no_baseline:
-        base = CvxpyPaperBaseline(model, solver.perf, cfg.gamma2, cfg.wbar, solver.inputs, solver.states)
-        lat_b, ok_b = [], 0
-        for x in binding[:k]:
-            rb = base.solve(x)
-            lat_b.append(rb.solve_ms)
-            ok_b += rb.status == "optimal"
-        out["baseline_cvxpy_paper"] = {**summary(lat_b, ok_b, k, "ms"), "note": "(17)-(20) as printed, cvxpy+Clarabel"}
+        out["baseline_cvxpy_paper"] = bench_baseline(solver, binding[:k])
         first = sdp[DEFAULT_BACKEND + "_first_k"]["p50_ms"]
         out["baseline_ratio_p50"] = out["baseline_cvxpy_paper"]["p50_ms"] / first if first else math.nan
         if "cvxpy" in sdp:
