@@ -316,6 +316,64 @@ class StopFlag:
         self.signal = signum
 
 
+def open_recording(args: argparse.Namespace, dds_profile: str | None) -> tuple[list[TopicSpec], Path, McapWriter]:
+    """Check the options, resolve every topic's schema and message class, then create the file (refused on a
+    nearly full file system): the topics, the file and its writer. ValueError / RecordingError name the cause."""
+    if args.depth < 1:
+        raise ValueError(f"--depth {args.depth}: a subscription history holds at least 1 message")
+    if args.chunk_size < 1:
+        raise ValueError(f"--chunk-size {args.chunk_size}: must be a positive number of bytes")
+    if not 0 < args.max_chunk_age < float("inf"):
+        raise ValueError(f"--max-chunk-age {args.max_chunk_age}: must be a positive number of seconds")
+    topics = topics_from_args(args)
+    run_config = collect_run_config(args.run_config, args.meta, topics)
+    run_config["dds_profile"] = dds_profile or ""
+    roles = contract_roles()
+    if roles is not None:
+        run_config["contract_topics"] = json.dumps(roles, sort_keys=True)
+    definitions = MessageDefinitionCache()
+    for spec in topics:  # every schema and message class resolves before a file is made
+        try:
+            definitions.full_text(spec.type_name)
+        except LookupError as exc:
+            raise ValueError(f"topic {spec.name}: {exc}") from None
+        message_class(spec.type_name)
+    path = resolve_output(args.output)
+    writer = McapWriter(
+        path,
+        run_config=run_config,
+        chunk_size=args.chunk_size,
+        max_chunk_age=args.max_chunk_age,
+        definitions=definitions,
+    )
+    try:
+        check_free_space(path)
+    except RecordingError:
+        writer.abort()
+        path.unlink()  # the file this process just created, holding only its header
+        raise
+    return topics, path, writer
+
+
+def record_until_stopped(recorder: Recorder, stop: StopFlag) -> None:
+    """Drain every DRAIN_PERIOD (and poll every POLL_PERIOD) until a stop signal or an error; then drain what
+    is still arriving: stop when quiet for DRAIN_QUIET s (or after DRAIN_MAX s)."""
+    next_poll = time.monotonic()
+    while stop.signal is None and recorder.error is None:
+        time.sleep(DRAIN_PERIOD)
+        recorder.drain()
+        if time.monotonic() >= next_poll:
+            recorder.poll()
+            next_poll = time.monotonic() + POLL_PERIOD
+    started = quiet_since = time.monotonic()
+    while recorder.error is None and time.monotonic() - quiet_since < DRAIN_QUIET:
+        if time.monotonic() - started > DRAIN_MAX:
+            break
+        time.sleep(DRAIN_PERIOD)
+        if recorder.drain():
+            quiet_since = time.monotonic()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -328,39 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, stop)
     dds_profile = None if args.no_dds_profile else configure_dds()
     try:
-        if args.depth < 1:
-            raise ValueError(f"--depth {args.depth}: a subscription history holds at least 1 message")
-        if args.chunk_size < 1:
-            raise ValueError(f"--chunk-size {args.chunk_size}: must be a positive number of bytes")
-        if not 0 < args.max_chunk_age < float("inf"):
-            raise ValueError(f"--max-chunk-age {args.max_chunk_age}: must be a positive number of seconds")
-        topics = topics_from_args(args)
-        run_config = collect_run_config(args.run_config, args.meta, topics)
-        run_config["dds_profile"] = dds_profile or ""
-        roles = contract_roles()
-        if roles is not None:
-            run_config["contract_topics"] = json.dumps(roles, sort_keys=True)
-        definitions = MessageDefinitionCache()
-        for spec in topics:  # every schema and message class resolves before a file is made
-            try:
-                definitions.full_text(spec.type_name)
-            except LookupError as exc:
-                raise ValueError(f"topic {spec.name}: {exc}") from None
-            message_class(spec.type_name)
-        path = resolve_output(args.output)
-        writer = McapWriter(
-            path,
-            run_config=run_config,
-            chunk_size=args.chunk_size,
-            max_chunk_age=args.max_chunk_age,
-            definitions=definitions,
-        )
-        try:
-            check_free_space(path)
-        except RecordingError:
-            writer.abort()
-            path.unlink()  # the file this process just created, holding only its header
-            raise
+        topics, path, writer = open_recording(args, dds_profile)
     except (ValueError, RecordingError) as exc:
         sys.stderr.write(f"record: error: {exc}\n")
         return EXIT_USAGE
@@ -374,21 +400,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
     emit_event("ready", path=str(path), topics=[t.name for t in topics], dds_profile=dds_profile)
     try:
-        next_poll = time.monotonic()
-        while stop.signal is None and recorder.error is None:
-            time.sleep(DRAIN_PERIOD)
-            recorder.drain()
-            if time.monotonic() >= next_poll:
-                recorder.poll()
-                next_poll = time.monotonic() + POLL_PERIOD
-        # Drain what is still arriving: stop when quiet for DRAIN_QUIET s (or after DRAIN_MAX s).
-        started = quiet_since = time.monotonic()
-        while recorder.error is None and time.monotonic() - quiet_since < DRAIN_QUIET:
-            if time.monotonic() - started > DRAIN_MAX:
-                break
-            time.sleep(DRAIN_PERIOD)
-            if recorder.drain():
-                quiet_since = time.monotonic()
+        record_until_stopped(recorder, stop)
     finally:
         recorder.finish()
         emit_event(
