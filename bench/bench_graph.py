@@ -44,7 +44,7 @@ def up(*args: str, domain: int) -> dict[str, Any]:
     return result
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
     parser.add_argument("--quick", action="store_true", help="short runs (lock-step 1 x 5 s, real time 10 s)")
     parser.add_argument("--lockstep-duration", type=float, default=10.0, help="s per lock-step run (default 10)")
@@ -64,9 +64,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.quick:
         args.lockstep_duration, args.repeats, args.realtime_duration, args.platform_duration = 5.0, 1, 10.0, 10.0
-    domain = args.domain_id
-    out: dict[str, Any] = {"load_average_before": os.getloadavg(), "lockstep": {}, "platform": None, "realtime": None}
+    return args
 
+
+def lockstep_runs(args: argparse.Namespace, domain: int) -> tuple[dict[str, Any], int]:
+    """--repeats lock-step runs per controller, on domains domain, domain + 1, ...: steps/s of each, and the
+    next unused domain."""
+    out: dict[str, Any] = {}
     for controller in args.controllers.split(","):
         rates = []
         for _ in range(args.repeats):
@@ -81,52 +85,50 @@ def main(argv: list[str] | None = None) -> int:
             )
             domain += 1
             rates.append(r["steps_per_s"])
-        out["lockstep"][controller] = {
+        out[controller] = {
             "steps_per_s_median": statistics.median(rates),
             "steps_per_s": rates,
             "duration_s": args.lockstep_duration,
         }
-    if args.realtime_duration > 0 and args.platform_duration > 0:
-        out["platform"] = platform.measure(args.platform_duration, args.priority, args.cpu_latency_us)
-    if args.realtime_duration > 0:
-        r = up(
-            "--controller",
-            args.realtime_controller,
-            "--mode",
-            "realtime",
-            "--duration",
-            str(args.realtime_duration),
-            "--realtime-priority",
-            str(args.priority),
-            "--cpu-latency-us",
-            str(args.cpu_latency_us),
-            domain=domain,
-        )
-        sim = r["sim"]
-        out["realtime"] = {
-            "controller": args.realtime_controller,
-            "duration_s": args.realtime_duration,
-            "priority": args.priority,
-            "cpu_latency_us": args.cpu_latency_us,
-            "cpu_latency_us_held": sim.get("cpu_latency_us_held"),
-            "sched_fifo": sim.get("sched_fifo"),
-            "steps": r["steps"],
-            "steps_per_s": r["steps_per_s"],
-            "late_commands": sim["late_commands"],
-            "late_commands_sim_behind": sim["late_commands_sim_behind"],
-            "late_share": sim["late_share"],
-            "latency_ms": sim["latency_ms"],
-            "late_track": sim["late_track"],
-            "sim_overruns": sim["sim_overruns"],
-            "controller_paths": {
-                k: v for k, v in r["diagnostics"].get("controller", {}).items() if k.startswith("path_")
-            },
-        }
-    out["load_average_after"] = os.getloadavg()
+    return out, domain
 
-    if args.json:
-        print(json.dumps(out, indent=1))
-        return 0
+
+def realtime_run(args: argparse.Namespace, domain: int) -> dict[str, Any]:
+    """One real-time run (SCHED_FIFO --priority, PM QoS --cpu-latency-us): late commands and latencies."""
+    r = up(
+        "--controller",
+        args.realtime_controller,
+        "--mode",
+        "realtime",
+        "--duration",
+        str(args.realtime_duration),
+        "--realtime-priority",
+        str(args.priority),
+        "--cpu-latency-us",
+        str(args.cpu_latency_us),
+        domain=domain,
+    )
+    sim = r["sim"]
+    return {
+        "controller": args.realtime_controller,
+        "duration_s": args.realtime_duration,
+        "priority": args.priority,
+        "cpu_latency_us": args.cpu_latency_us,
+        "cpu_latency_us_held": sim.get("cpu_latency_us_held"),
+        "sched_fifo": sim.get("sched_fifo"),
+        "steps": r["steps"],
+        "steps_per_s": r["steps_per_s"],
+        "late_commands": sim["late_commands"],
+        "late_commands_sim_behind": sim["late_commands_sim_behind"],
+        "late_share": sim["late_share"],
+        "latency_ms": sim["latency_ms"],
+        "late_track": sim["late_track"],
+        "sim_overruns": sim["sim_overruns"],
+        "controller_paths": {k: v for k, v in r["diagnostics"].get("controller", {}).items() if k.startswith("path_")},
+    }
+
+
+def print_report(out: dict[str, Any]) -> None:
     print(f"load average before {out['load_average_before']}, after {out['load_average_after']} (2 cores)")
     print("lock-step (steps/s, median of runs; target >= 1000 with mpc):")
     for controller, v in out["lockstep"].items():
@@ -149,6 +151,21 @@ def main(argv: list[str] | None = None) -> int:
             f"late; late track samples {rt['late_track']}, sim overruns {rt['sim_overruns']}, "
             f"controller paths {rt['controller_paths']}"
         )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out: dict[str, Any] = {"load_average_before": os.getloadavg(), "lockstep": {}, "platform": None, "realtime": None}
+    out["lockstep"], domain = lockstep_runs(args, args.domain_id)
+    if args.realtime_duration > 0 and args.platform_duration > 0:
+        out["platform"] = platform.measure(args.platform_duration, args.priority, args.cpu_latency_us)
+    if args.realtime_duration > 0:
+        out["realtime"] = realtime_run(args, domain)
+    out["load_average_after"] = os.getloadavg()
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        print_report(out)
     return 0
 
 
