@@ -166,9 +166,14 @@ def topic_roles(contents: LogContents, overrides: dict[str, str | None]) -> dict
     return roles
 
 
+def time_ns(t: Any) -> int:
+    """A decoded builtin_interfaces/Time (sec, nanosec) in integer ns."""
+    return int(t.sec) * NS_PER_S + int(t.nanosec)
+
+
 def stamp_ns(msg: Any) -> int:
     """The header stamp of a decoded message, in integer ns."""
-    return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
+    return time_ns(msg.header.stamp)
 
 
 @dataclass

@@ -28,10 +28,9 @@ import numpy as np
 import yaml
 from railmpc_core.errors import EXIT_USAGE
 
-from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
+from recorder.analyse import NS_PER_S, LogContents, LogError, decode_messages, read_log, stamp_ns, time_ns
 from recorder.topics import TopicSpec
 
-NS_PER_S = 1_000_000_000
 DEFAULT_LOOKAHEAD = 8
 DEFAULT_STEP_TOPIC = "/railmpc/step"
 DEFAULT_TRACK_TOPIC = "/railmpc/track"
@@ -104,7 +103,7 @@ def _stamp_of(contents: LogContents, messages: list[Any]) -> dict[int, int]:
             header = getattr(decoded[id(messages[i])], "header", None)
             if header is None:
                 raise LogError(f"{contents.path}: --lockstep needs stamped messages; {topic} has no header")
-            out[i] = int(header.stamp.sec) * NS_PER_S + int(header.stamp.nanosec)
+            out[i] = time_ns(header.stamp)
     return out
 
 
@@ -238,7 +237,7 @@ def _publish_lockstep(
     newest: list[int] = [-1]
 
     def on_step(msg: Header) -> None:
-        newest[0] = max(newest[0], int(msg.stamp.sec) * NS_PER_S + int(msg.stamp.nanosec))
+        newest[0] = max(newest[0], time_ns(msg.stamp))
 
     node.create_subscription(Header, step_topic, on_step, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     # Before the first step arrives, publish the first LOOKAHEAD+1 samples (the track node's rule).
