@@ -26,7 +26,7 @@ from typing import Any
 from railmpc_core.cli.common import ArgumentParser, finite_float
 from railmpc_core.cli.rms_commands import check_run_span
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, make_controller
-from railmpc_core.errors import ConfigError
+from railmpc_core.errors import EXIT_FAILED, ConfigError
 from railmpc_core.params import load_params
 from railmpc_core.predict import predict_rms
 from railmpc_core.report import ACC_KEYS, DEFAULT_SKIP, END_KEYS, format_table, rms_span
@@ -121,7 +121,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         return run_demo(args)
     except (RuntimeError, FileNotFoundError, LogError) as exc:
         sys.stderr.write(f"railmpc demo: error: {exc}\n")
-        return 1
+        return EXIT_FAILED
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -189,9 +189,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def register(subparsers: Any) -> None:
-    """Entry point of the group railmpc.cli_commands: adds `railmpc demo`."""
+    """Entry point of the group railmpc.cli_commands: adds `railmpc demo` (needs ROS 2 only to run)."""
     parser = subparsers.add_parser(
-        "demo", help="passive, skyhook and MPC on the ROS graph, recorded and analysed"
+        "demo", help="passive, skyhook and MPC on the ROS graph, recorded and analysed", needs_ros=True
     )
     add_arguments(parser)
     parser.set_defaults(func=cmd_demo)

@@ -46,7 +46,7 @@ import numpy as np
 from railmpc_core.cli.common import ArgumentParser, finite_float
 from railmpc_core.cli.rms_commands import check_run_span
 from railmpc_core.controllers.factory import CONTROLLER_NAMES
-from railmpc_core.errors import ConfigError
+from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 from railmpc_core.graph import MODES
 from railmpc_core.report import DEFAULT_SKIP
 
@@ -510,10 +510,10 @@ def cmd_up(args: argparse.Namespace) -> int:
         result = run_up(args)
     except (ConfigError, FileNotFoundError) as exc:
         print(f"railmpc up: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except RecorderFailed as exc:  # e.g. an unwritable --record directory
         print(f"railmpc up: error: --record {args.record}: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     ok = result["steps"] > 0 and result["steps_expected"] == result["steps"]
     ok = ok and all(code == 0 for code in result["exit_codes"].values())
     if args.json:
@@ -535,15 +535,16 @@ def cmd_up(args: argparse.Namespace) -> int:
             f"railmpc up: run incomplete (exit codes {result['exit_codes']}); logs in {result['run_dir']}",
             file=sys.stderr,
         )
-    return 0 if ok else 1
+    return EXIT_OK if ok else EXIT_FAILED
 
 
 def register(subparsers: Any) -> None:
-    """Entry point of the group railmpc.cli_commands: adds `railmpc up`."""
+    """Entry point of the group railmpc.cli_commands: adds `railmpc up` (needs ROS 2 only to run)."""
     parser = subparsers.add_parser(
         "up",
         help="run the ROS 2 node graph (separate processes) and summarise it",
         description=__doc__.split("\n\n")[0] if __doc__ else None,
+        needs_ros=True,
     )
     add_arguments(parser)
     parser.set_defaults(func=cmd_up)

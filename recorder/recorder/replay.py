@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 import yaml
+from railmpc_core.errors import EXIT_USAGE
 from railmpc_core.graph import NS_PER_S, to_ns
 
 from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
 from recorder.topics import TopicSpec
 
-USAGE_ERROR = 2
 REPLAY_DEPTH = 1000  # publisher history: a slow subscriber of a reliable topic must not lose the replay
 
 
@@ -127,18 +127,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_command(args: argparse.Namespace) -> int:
     if not (args.rate > 0 and np.isfinite(args.rate)):
         sys.stderr.write(f"railmpc replay: error: --rate {args.rate} must be a positive number\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     try:
         from railmpc_msgs_py import contract as c
     except ImportError as exc:  # the contract needs rclpy, and so does publishing
         sys.stderr.write(f"railmpc replay: error: needs ROS 2 and railmpc_msgs_py (the topic contract): {exc}\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     track_topic = c.TRACK_TOPIC
     step_topic = args.step_topic or c.STEP_TOPIC
     lookahead = c.LOOKAHEAD if args.lookahead is None else args.lookahead
     if lookahead < 0:
         sys.stderr.write(f"railmpc replay: error: --lookahead {lookahead} must be >= 0\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     topics = args.topics or ([track_topic] if args.lockstep else None)
     try:
         contents = read_log(args.run, topics=topics)
@@ -148,7 +148,7 @@ def run_command(args: argparse.Namespace) -> int:
         stamps = _stamp_of(contents, messages) if args.lockstep else {}
     except LogError as exc:
         sys.stderr.write(f"railmpc replay: error: {exc}\n")
-        return USAGE_ERROR
+        return EXIT_USAGE
     return publish(plan, messages, contents, args, stamps, step_topic, lookahead)
 
 

@@ -4,6 +4,10 @@ Built-in subcommands are registered from the modules listed in BUILTIN; other pa
 orchestrator, the recorder's analyser and replay) add theirs through the entry-point group
 `railmpc.cli_commands`, each entry point a callable `register(subparsers)` that adds one subparser
 with `func(args) -> int` as its default.
+
+Registering must not import rclpy: the analysis and design commands (predict, simulate, compare, gain,
+paper, bench lmi, analyse) run where ROS 2 is not installed. A command that needs ROS adds its parser
+with `needs_ros=True` (see `railmpc_core.cli.common.ArgumentParser`), and imports rclpy when it runs.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from __future__ import annotations
 import sys
 from importlib.metadata import entry_points
 
-from railmpc_core.cli import bench_lmi, gain, paper, rms_commands  # gain, paper, bench_lmi: LMI-MPC (issue 3)
+from railmpc_core.cli import bench_lmi, gain, paper, rms_commands
 from railmpc_core.cli.common import ArgumentParser, run_guarded
 
 BUILTIN = (rms_commands, gain, paper, bench_lmi)
