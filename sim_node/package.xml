@@ -10,7 +10,6 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>railmpc_msgs_py</exec_depend>
   <exec_depend>railmpc_core</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -13,7 +13,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    install_requires=["setuptools", "railmpc-core", "numpy"],
+    install_requires=["setuptools", "railmpc-core"],
     zip_safe=True,
     maintainer="railmpc maintainers",
     maintainer_email="railmpc@example.org",
