@@ -121,7 +121,7 @@ assert len(VEHICLE_CHANNELS) == len(set(VEHICLE_CHANNELS)) == len(CHANNEL_UNITS)
 SAFETY_FRAME = "safety"  # header.frame_id of a zero commanded by the safety layer (watchdog, e-stop)
 
 # ---- QoS -----------------------------------------------------------------------------------------
-LOOKAHEAD = 8  # samples the track node may publish ahead of the newest step it saw
+LOOKAHEAD = 32  # samples the track node may publish ahead of the newest step it saw (32 ms of slack in real time)
 STEP_EVERY = LOOKAHEAD // 2  # the sim publishes /railmpc/step at every STEP_EVERY-th step (and when waiting)
 RESEND_PERIOD = 0.02  # s of wall time the lock-step sim waits before re-publishing a step
 START_SETTLE = 1.0  # s a publisher waits after its awaited subscribers (e.g. a recorder) matched, before step 0

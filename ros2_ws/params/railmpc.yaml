@@ -12,7 +12,7 @@ track:
     track: "random"  # track spec: random | gradient | dip | crest | csv:FILE | replay:RUN.mcap. read-only.
     duration: 0.0  # run length, s (0: follow the sim's; else it must agree) [0.0, 100000.0]. read-only.
     seed: 1  # random track seed (numpy PCG64) [0, 2147483647]. read-only.
-    lookahead: 8  # samples published ahead of the sim's step [1, 8]. read-only.
+    lookahead: 32  # samples published ahead of the sim's step [1, 32]. read-only.
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
     min_track_subscribers: 1  # the first sample waits until the track topic has this many matched subscribers (2: sim and recorder) [0, 100]. read-only.
@@ -25,7 +25,7 @@ sim:
     command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
     track_hold: 100  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.
     lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s [0.1, 3600.0].
-    track_timeout: 10.0  # lockstep: wall time to wait for a track sample before the run stops with a fault, s [0.1, 3600.0].
+    track_timeout: 10.0  # lockstep: wall time to wait for a track sample, once the track node has been sending, before the run stops with a fault, s [0.1, 3600.0].
     start_timeout: 30.0  # realtime: wait this long for the graph to connect, s [1.0, 600.0]. read-only.
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.

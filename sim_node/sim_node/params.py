@@ -39,7 +39,8 @@ PARAMS = (
     ParamSpec(
         "track_timeout",
         LOCKSTEP.track,
-        "lockstep: wall time to wait for a track sample before the run stops with a fault, s",
+        "lockstep: wall time to wait for a track sample, once the track node has been sending, before the run "
+        "stops with a fault, s",
         low=0.1,
         high=3600.0,
     ),

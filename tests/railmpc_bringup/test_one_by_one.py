@@ -91,14 +91,14 @@ def test_the_readmes_commands_give_the_run_railmpc_up_gives(tmp_path: Path) -> N
 def test_a_track_node_with_another_duration_refuses_the_run_in_one_line(tmp_path: Path) -> None:
     commands = readme_commands()[1:3]  # track and sim: the track told 2 s, the sim 3 s
     commands[0] += ["-p", "duration:=2.0", "-p", "min_track_subscribers:=1"]
-    commands[1] += ["-p", "track_timeout:=2.0", "-p", "min_vehicle_subscribers:=0", "-p",
-                    "min_suspension_subscribers:=0"]  # fmt: skip
+    commands[1] += ["-p", "min_vehicle_subscribers:=0", "-p", "min_suspension_subscribers:=0"]
     procs = start(commands, tmp_path, next_domain())
     try:
         assert procs["track"].wait(60) == 2
-        assert procs["sim"].wait(60) == 1, "the sim fails: no track sample comes"
+        time.sleep(2.5)
+        assert procs["sim"].poll() is None, "the sim waits for a track node for its run"
     finally:
         stop(procs)
     errors = [line for line in (tmp_path / "track.log").read_text().splitlines() if "ERROR" in line]
     assert len(errors) == 1 and "this node's duration gives 2000 steps, the sim's 3000" in errors[0], errors
-    assert "FAILED: no track sample for step 0 within 2 s" in (tmp_path / "sim.log").read_text()
+    assert "lock-step: step 0 waits for command and track" in (tmp_path / "sim.log").read_text()

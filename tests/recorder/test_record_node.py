@@ -25,6 +25,8 @@ from rosbags.typesys import Stores, get_typestore
 from synthetic import write_run
 from test_analyse import sinusoid_run
 
+from railmpc_msgs_py import contract as c
+
 HERE = Path(__file__).resolve().parent
 RECORDED = [a.split("=", 1)[1] for a in TOPIC_ARGS]  # /test/joint (best effort), /test/imu (reliable)
 
@@ -238,7 +240,7 @@ def test_lockstep_replay_keeps_the_track_within_the_lookahead(tmp_path: Path, ro
     assert replay.returncode == 0, replay.stderr
     got = json.loads(out.strip().splitlines()[-1])
     assert got["received"] == list(range(n)) and got["values"] == list(w[:, 0])
-    assert got["ahead"] <= 9  # never more than LOOKAHEAD samples past the newest step (+1 before step 0)
+    assert got["ahead"] <= c.LOOKAHEAD + 1  # never more than LOOKAHEAD samples past the newest step (+1 before step 0)
 
 
 def test_a_type_without_definition_is_a_clear_error_at_start(tmp_path: Path, ros_env: dict[str, str]) -> None:

@@ -7,8 +7,9 @@ same seed gives the same data on any machine. The node calls `on_timer` every fe
 - when m[k] has waited `resend_period` it is re-published with the handshake (a best-effort sample may
   have been lost; the controller answers a repeated stamp with its cached command);
 - when no command came for `command_timeout` s, zero force is applied for that step (a late command);
-- when w[k] did not come for `track_timeout` s, the run stops with a fault (the track node died or was
-  started for another run);
+- when w[k] did not come for `track_timeout` s although the track node had been sending, the run stops
+  with a fault (the track node died or stalled); before its first sample the run waits for it without a
+  limit (the nodes may be started by hand, one after the other);
 - after 2 s of waiting a warning names what the step waits for (once per step).
 """
 
@@ -40,6 +41,7 @@ class LockstepStepper:
         self.t_waiting = run.now()
         self.t_published = run.now()
         self.warned_at = -1
+        self.track_seen = False  # a track sample has arrived: from now on its absence is a fault
 
     def set_command_timeout(self, seconds: float) -> None:
         self.timeouts = LockstepTimeouts(seconds, self.timeouts.track, self.timeouts.resend)
@@ -58,6 +60,7 @@ class LockstepStepper:
 
     def on_track(self, stamp_ns: int, w: Vector) -> list[StepOutput]:
         self.run.take_track(stamp_ns, w)
+        self.track_seen = True
         return self._advance()
 
     def on_command(self, stamp_ns: int, forces: Vector, safety: bool, received: float) -> list[StepOutput]:
@@ -101,9 +104,9 @@ class LockstepStepper:
             return self._advance(), None
         if run.published_k < run.k:  # m[0] held by the start gate until now: its first publication
             return self.begin(), None
-        if run.k not in run.track_buf and waited > self.timeouts.track:
-            run.stop(f"no track sample for step {run.k} within {self.timeouts.track:g} s (is the track node running, "
-                     "for this run?)")
+        if self.track_seen and run.k not in run.track_buf and waited > self.timeouts.track:
+            run.stop(f"no track sample for step {run.k} within {self.timeouts.track:g} s (the track node stopped "
+                     "sending)")
             return [], None
         out = []
         if now - self.t_published > self.timeouts.resend:

@@ -101,12 +101,17 @@ def test_a_waiting_step_is_resent_then_given_zero_force_after_the_command_timeou
 def test_a_track_that_stops_coming_fails_the_run_naming_the_step(clock: FakeClock) -> None:
     s = stepper(clock, track=10.0)
     s.begin()
+    clock.advance(60.0)
+    assert s.on_timer(gate_open=True)[1] == "lock-step: step 0 waits for command and track (re-sending)"
+    assert not s.run.finished, "before the first track sample the run waits for the track node"
+    s.on_track(0, np.zeros(2))
+    s.on_command(0, np.zeros(2), False, clock())  # step 0 done; w[1] never comes
     clock.advance(9.0)
     s.on_timer(gate_open=True)
     assert not s.run.finished
     clock.advance(1.5)
     s.on_timer(gate_open=True)
-    assert s.run.finished and s.run.fault is not None and "no track sample for step 0 within 10 s" in s.run.fault
+    assert s.run.finished and s.run.fault == "no track sample for step 1 within 10 s (the track node stopped sending)"
 
 
 def test_step_0_waits_for_the_start_gate(clock: FakeClock) -> None:
