@@ -29,7 +29,7 @@ def test_a_stalled_track_node_stops_a_realtime_run_after_track_hold_samples(tmp_
         suspension = probe.record(c.SUSPENSION_TOPIC, c.JointState, c.CONTROL_QOS, decode_suspension)
         graph.start("controller", controller="skyhook", mode="realtime")
         graph.start("track")
-        graph.start("sim", mode="realtime", duration=10.0, track_hold=20, output_dir=str(tmp_path / "out"))
+        graph.start("sim", mode="realtime", duration=10.0, track_hold=200, output_dir=str(tmp_path / "out"))
         wait_for(lambda: len(suspension) > 1000, 30.0, "1 s of the real-time run")
         os.kill(graph.procs["track"].pid, signal.SIGSTOP)
         try:
@@ -38,8 +38,8 @@ def test_a_stalled_track_node_stops_a_realtime_run_after_track_hold_samples(tmp_
             os.kill(graph.procs["track"].pid, signal.SIGCONT)
         time.sleep(0.1)
     summary = json.loads((tmp_path / "out" / "sim_summary.json").read_text())
-    assert summary["fault"].endswith("held the last one for 20 samples (the track node stalled or died)")
-    assert 1000 < summary["steps"] < 10_000 and summary["late_track"] >= 21
+    assert summary["fault"].endswith("held the last one for 200 samples (the track node stalled or died)")
+    assert 1000 < summary["steps"] < 10_000 and summary["late_track"] >= 201
     assert "FAILED: no track sample for step" in graph.log("sim")
 
 
