@@ -8,8 +8,10 @@ sim re-asking) re-sends the cached command; a measurement that breaks the contra
 grid, or older than the newest) is rejected and counted, and nothing of it reaches the driver.
 
 /railmpc/estop (std_msgs/Bool, true) latches zero force; the service ``~/reset_estop`` (std_srvs/Trigger)
-releases it. /diagnostics carries the gain path and its counts, step time, deadline misses, the safety
-counters, the driver's status and the rejections.
+releases it only when the operator armed the release on this machine (``estop_release_file``,
+railmpc_core.loop.operator); safety limits may only be lowered at run time. /diagnostics carries the
+gain path and its counts, step time, deadline misses, the safety counters, the driver's status and the
+rejections.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import time
 from typing import Any
 
 from railmpc_core.loop.control import ControlLoop
+from railmpc_core.loop.operator import ReleaseFile
 from railmpc_core.loop.safety import SafeActuator, SafetyLimits
 from railmpc_core.loop.samples import Rejections, SampleClock
 from railmpc_core.params import load_params
@@ -60,6 +63,7 @@ class ControllerNode(Node):
         self.hot.subscribe(c.JointState, c.VEHICLE_TOPIC, self.on_vehicle, c.CONTROL_QOS, event_callbacks=events)
         self.create_subscription(c.Bool, c.ESTOP_TOPIC, self.on_estop, c.ESTOP_QOS)
         self.create_service(Trigger, f"~/{c.ESTOP_RESET_SERVICE}", self.on_reset_estop)
+        self.release, self.release_refused = ReleaseFile(p["estop_release_file"]), 0
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.safety.start()
@@ -92,9 +96,14 @@ class ControllerNode(Node):
             self.safety.engage_estop()
 
     def on_reset_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self.safety.reset_estop()
-        response.success = True
-        response.message = "emergency stop released"
+        """Released only when the operator armed it on this machine (railmpc_core.loop.operator.ReleaseFile)."""
+        refusal = self.release.refusal(self.safety.latched_at) if self.safety.latched else None
+        if refusal is not None:
+            self.release_refused += 1
+            self.get_logger().warning(f"reset_estop refused: {refusal}")
+        else:
+            self.safety.reset_estop()
+        response.success, response.message = refusal is None, refusal or "emergency stop released"
         return response
 
     def publish_diagnostics(self) -> None:
@@ -104,6 +113,7 @@ class ControllerNode(Node):
             **self.loop.values(),
             **{f"driver_{k}": v for k, v in status.values.items()},
             "driver_fault": status.fault,
+            "estop_release_refused": self.release_refused,
             **self.tuning.values(),
             **self.rejections.as_values(),
         }

@@ -3,7 +3,8 @@
 Every parameter gets a ParameterDescriptor with its description (unit included), its range
 (FloatingPointRange / IntegerRange) and read_only where changing it at run time is unsafe (the model,
 the controller, the track, the mode). A run-time change is refused, with a reason naming the value,
-when it is read-only, out of range, not finite, or not one of the allowed choices; the node then keeps
+when it is read-only, out of range, not finite, not one of the allowed choices, or loosens a safety limit
+(`tighten_only`: no DDS peer may make the actuator less safe); the node then keeps
 its old value (rclpy applies nothing from a refused set). The shipped YAML (ros2_ws/params/railmpc.yaml)
 carries the same defaults; a test checks that it matches the specs.
 
@@ -17,6 +18,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
+
+from railmpc_core.loop.operator import tightening_only
 
 if TYPE_CHECKING:
     from rcl_interfaces.msg import ParameterDescriptor
@@ -37,6 +40,7 @@ class ParamSpec:
     low: float | int | None = None
     high: float | int | None = None
     choices: Sequence[str] | None = None
+    tighten_only: bool = False  # a safety limit: a run-time change may lower it only (railmpc_core.loop.operator)
 
     def descriptor(self) -> ParameterDescriptor:
         """The ROS ParameterDescriptor: description, read_only, range, allowed choices."""
@@ -93,6 +97,8 @@ def declare(
             if spec is None:
                 continue
             reason = spec.check(p.value, f"node '{node.get_name()}' run-time change")
+            if reason is None and spec.tighten_only:
+                reason = tightening_only(p.name, node.get_parameter(p.name).value, p.value)
             if reason is not None:
                 node.get_logger().warning(f"refused: {reason}; keeping {node.get_parameter(p.name).value!r}")
                 return SetParametersResult(successful=False, reason=reason)

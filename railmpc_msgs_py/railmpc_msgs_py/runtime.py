@@ -29,6 +29,7 @@ from rclpy.utilities import ok as ros_ok
 from railmpc_msgs_py.contract import START_SETTLE
 from railmpc_msgs_py.convert import MessageError
 from railmpc_msgs_py.params import ParamSpec
+from railmpc_msgs_py.writer import WriterTaker
 
 _stop = threading.Event()
 _exit_status: list[int] = [EXIT_OK]
@@ -307,15 +308,21 @@ class HotLoop:
 
     def __init__(self, node: Node) -> None:
         self.node = node
-        self.entries: list[tuple[Subscription, Callable[[Any], None]]] = []
+        self.entries: list[tuple[Subscription, Callable[..., None], WriterTaker | None]] = []
         self.guard = SignalHandlerGuardCondition(context=node.context)
         self._wait_set: Any = None
 
     def subscribe(
-        self, msg_type: type, topic: str, callback: Callable[[Any], None], qos: Any, **kw: Any
+        self, msg_type: type, topic: str, callback: Callable[..., None], qos: Any, with_writer: bool = False,
+        **kw: Any
     ) -> Subscription:
+        """`callback(msg)`, or with `with_writer` `callback(msg, publisher_gid)` (railmpc_msgs_py.writer); no
+        QoS-event handlers unless `event_callbacks` says otherwise (contract.hot_subscription_events)."""
+        from railmpc_msgs_py.contract import hot_subscription_events
+
+        kw.setdefault("event_callbacks", hot_subscription_events())
         sub = self.node.create_subscription(msg_type, topic, _never_called, qos, **kw)
-        self.entries.append((sub, callback))
+        self.entries.append((sub, callback, WriterTaker(sub) if with_writer else None))
         self._wait_set = None
         return sub
 
@@ -325,7 +332,7 @@ class HotLoop:
             self._wait_set = _rclpy.WaitSet(len(self.entries), 1, 0, 0, 0, 0, self.node.context.handle)
         ws = self._wait_set
         ws.clear_entities()
-        for sub, _ in self.entries:
+        for sub, _, _ in self.entries:
             ws.add_subscription(sub.handle)
         ws.add_guard_condition(self.guard.handle)
         ws.wait(max(int(timeout_sec * 1e9), 0))
@@ -333,14 +340,17 @@ class HotLoop:
         count = 0
         if not ready:
             return 0
-        for sub, callback in self.entries:
+        for sub, callback, taker in self.entries:
             if sub.handle.pointer not in ready:
                 continue
             while True:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                taken = sub.handle.take_message(sub.msg_type, sub.raw) if taker is None else taker.take()
                 if taken is None:
                     break
-                callback(taken[0])
+                if taker is None:
+                    callback(taken[0])
+                else:
+                    callback(*taken)
                 count += 1
         return count
 
@@ -355,12 +365,18 @@ class HotLoop:
         spin_until_stopped(self.spin_once)
 
     def wait(self, seconds: float) -> None:
-        """Wait `seconds`, taking the messages (running the callbacks) as they come."""
+        """Wait `seconds`, taking the messages (running the callbacks) as they come; with 0, take what is
+        queued now (a loop catching up still reads its inputs)."""
         end = time.monotonic() + seconds
-        while (left := end - time.monotonic()) > 0 and ros_ok():
-            self.spin_once(left)
+        while ros_ok():
+            self.spin_once(max(end - time.monotonic(), 0.0))
+            if time.monotonic() >= end:
+                return
 
     def destroy(self) -> None:
+        for _, _, taker in self.entries:
+            if taker is not None:
+                taker.close()
         self.guard.destroy()
         self.node.destroy_node()
 

@@ -22,9 +22,11 @@ sim:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
     mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock). read-only.
     duration: 2.0  # run length, s (the track node follows it) [0.001, 100000.0]. read-only.
-    command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
+    command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s (run time: lower only) [0.001, 1.0].
     track_hold: 100  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.
-    lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s [0.1, 3600.0].
+    actuator_max_force: 50000.0  # the actuator's rating: it never applies more, whatever it is commanded, N per actuator [1.0, 1000000.0]. read-only.
+    actuator_slew_rate: 20000000.0  # the actuator's own slew-rate limit (zero force is applied at once), N/s [1.0, 1000000000000.0]. read-only.
+    lockstep_command_timeout: 30.0  # lockstep: wall time to wait for the command of a step before applying zero force, s (run time: lower only) [0.1, 3600.0].
     track_timeout: 10.0  # lockstep: wall time to wait for a track sample before the run stops with a fault, s [0.1, 3600.0].
     start_timeout: 30.0  # realtime: wait this long for the graph to connect, s [1.0, 600.0]. read-only.
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
@@ -45,9 +47,10 @@ controller:
     skyhook_gain: 80000.0  # skyhook damping per end, N s/m [0.0, 10000000.0]. read-only.
     skyhook_corner_hz: 0.1  # practical skyhook corner, Hz (0: ideal) [0.0, 100.0]. read-only.
     driver: "topic"  # actuator driver (entry point in railmpc.actuator_drivers). read-only.
-    max_force: 50000.0  # force clamp per actuator, N [1.0, 1000000.0].
-    max_slew_rate: 20000000.0  # force slew-rate limit, N/s [1.0, 1000000000000.0].
-    watchdog_timeout: 0.01  # zero force after this long without a command, s [0.001, 1.0].
+    max_force: 50000.0  # force clamp per actuator, N (run time: lower only) [1.0, 1000000.0].
+    max_slew_rate: 20000000.0  # force slew-rate limit, N/s (run time: lower only) [1.0, 1000000000000.0].
+    watchdog_timeout: 0.01  # zero force after this long without a command, s (run time: lower only) [0.001, 1.0].
+    estop_release_file: ""  # the e-stop is released (~/reset_estop) only when the operator has written this file on this machine after the stop, owned by the node's user and writable by no one else (empty: only a restart releases it). read-only.
     realtime_priority: 0  # realtime: SCHED_FIFO priority of the process's threads (0: normal); a spin_in_thread executor thread (parameters, /diagnostics of the sim and the controller) stays on normal scheduling [0, 99]. read-only.
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.
     cpu_affinity: ""  # the CPUs every thread of the process may run on, as taskset -c lists them (e.g. 1 or 0,2-3; empty: all). read-only.

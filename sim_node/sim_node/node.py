@@ -3,12 +3,11 @@
 At step k it publishes m[k] on /railmpc/vehicle (then /railmpc/step with the run's descriptor, /clock,
 /railmpc/vehicle/suspension) and advances with the command answering m[k] and the track sample w[k]:
 the arithmetic of `railmpc simulate --engine step`, so a lock-step run equals it to the bit. The rules
-(lock-step handshake, real-time ticks, timeouts, late and stale inputs, faults) are the core's
-`LockstepStepper` and `RealtimeTicker`; this node decodes, calls them, publishes what they return, and
-asks the operating system for what a 1 kHz loop needs (railmpc_msgs_py.runtime.RealtimeTuning).
-
-At the end it writes sim_run.npz and sim_summary.json into ``output_dir`` and logs one line with the
-counts; it exits 0 after a complete run, 1 when the run stopped with a fault or never connected.
+(handshake, ticks, timeouts, late and stale inputs, faults; the actuator's own defences: pinned command
+writer, rating, slew, e-stop) are the core's; this node decodes, calls them, publishes what they return,
+and asks the OS for what a 1 kHz loop needs (RealtimeTuning). At the end it writes sim_run.npz and
+sim_summary.json into ``output_dir``, logs one line with the counts, and exits 0 after a complete run,
+1 when it stopped with a fault or never connected.
 """
 
 from __future__ import annotations
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from railmpc_core.errors import EXIT_FAILED, EXIT_OK
+from railmpc_core.loop.guard import ActuatorRating
 from railmpc_core.loop.lockstep import LockstepStepper, LockstepTimeouts
 from railmpc_core.loop.plant_run import PlantRun, StepOutput
 from railmpc_core.loop.realtime import RealtimeLimits, RealtimeTicker
@@ -36,6 +36,7 @@ from railmpc_msgs_py.runtime import (
     spin_in_thread,
     stop_thread,
 )
+from railmpc_msgs_py.writer import matched_writers
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.utilities import ok as ros_ok
@@ -56,9 +57,9 @@ class SimNode(Node):
         self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         vehicle = load_params(p["vehicle_params"] or None)
         source = f"node '{NODE_NAME}' parameter 'duration'"
-        self.plant = PlantRun.for_vehicle(
-            vehicle, p["duration"], self.mode, time.monotonic, source, c.ACTUATOR_TOPIC, c.TRACK_TOPIC
-        )
+        rating = ActuatorRating(p["actuator_max_force"], p["actuator_slew_rate"])  # the actuator's own
+        self.plant = PlantRun.for_vehicle(vehicle, p["duration"], self.mode, time.monotonic, source, c.ACTUATOR_TOPIC,
+                                          c.TRACK_TOPIC, rating)
         self.stepper: LockstepStepper | RealtimeTicker
         if self.mode == "lockstep":
             timeouts = LockstepTimeouts(p["lockstep_command_timeout"], p["track_timeout"], c.RESEND_PERIOD)
@@ -71,17 +72,14 @@ class SimNode(Node):
         self.rejections = Rejections(self.get_logger())
         self.pub = hot_publishers(self, (c.VEHICLE_TOPIC, c.SUSPENSION_TOPIC, c.STEP_TOPIC, c.CLOCK_TOPIC))
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
-        # m[0] waits for the controller, and for a recorder when one is awaited (railmpc up --record)
         awaited = [(self.pub[c.VEHICLE_TOPIC], p["min_vehicle_subscribers"]),
                    (self.pub[c.SUSPENSION_TOPIC], p["min_suspension_subscribers"])]
-        self.start_gate = SubscriberGate(awaited, settle=awaited[0][1] > 1 or awaited[1][1] > 0)
-        # the per-step inputs go through the hot loop (railmpc_msgs_py.runtime.HotLoop) on a node of their own
-        self.hot = HotLoop.beside(self)
-        events = c.hot_subscription_events()
-        self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS,
-                                            event_callbacks=events)
+        self.start_gate = SubscriberGate(awaited, settle=awaited[0][1] > 1 or awaited[1][1] > 0)  # m[0] waits for them
+        self.hot = HotLoop.beside(self)  # the per-step inputs, taken on a node of their own (railmpc_msgs_py.runtime)
+        self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS)
         self.sub_cmd = self.hot.subscribe(c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS,
-                                          event_callbacks=events)
+                                          with_writer=True)
+        self.create_subscription(c.Bool, c.ESTOP_TOPIC, self.on_estop, c.ESTOP_QOS)  # the actuator's own e-stop
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode}: {self.plant.n} steps of {self.plant.clock.dt_ns} ns")
         self.tuning.apply()
@@ -103,12 +101,20 @@ class SimNode(Node):
             except m.MessageError as err:
                 self.rejections.note(err)
 
-    def on_command(self, msg: c.JointState) -> None:
+    def on_command(self, msg: c.JointState, writer: bytes) -> None:
         now = time.monotonic()
         with self.lock:
             try:
+                self.plant.writer.admit(writer, lambda: matched_writers(self.hot.node, c.ACTUATOR_TOPIC))
                 cmd = m.decode_actuator(msg)
                 self.publish(self.stepper.on_command(cmd.stamp_ns, cmd.forces, cmd.safety, now))
+            except m.MessageError as err:
+                self.rejections.note(err)
+
+    def on_estop(self, msg: c.Bool) -> None:
+        with self.lock:
+            try:
+                self.plant.actuator.estop(m.decode_estop(msg))
             except m.MessageError as err:
                 self.rejections.note(err)
 
@@ -135,9 +141,8 @@ class SimNode(Node):
             self.get_logger().warning(warning)
 
     def run(self, executor: Executor) -> None:
-        """The process's loop (called by run_node): this thread runs the hot loop (commands and track
-        samples, taken as soon as they arrive) and, in realtime, the ticks between them; the executor
-        (parameters, timers, /diagnostics) spins in a thread of its own."""
+        """The process's loop (run_node's): the hot loop (inputs as they arrive; in realtime the ticks between
+        them) on this thread; the executor (parameters, timers, /diagnostics, e-stop) in a thread of its own."""
         thread = spin_in_thread(executor)
         try:
             if isinstance(self.stepper, RealtimeTicker):
@@ -176,10 +181,10 @@ class SimNode(Node):
         if not ros_ok():
             return  # stopping: the context is gone
         run = self.plant
-        values: dict[str, object] = {"step": run.k, "steps": run.n, "finished": run.finished, "fault": run.fault or ""}
-        values.update({**vars(run.counters), **self.tuning.values(), **self.rejections.as_values()})
-        level = "error" if run.fault else "warn" if self.rejections.total or run.counters.command_timeouts else "ok"
-        self.pub_diag.publish(m.encode_diagnostics(time.time_ns(), NODE_NAME, level, run.fault or self.mode, values))
+        run.writer.observe(matched_writers(self.hot.node, c.ACTUATOR_TOPIC))
+        values = {**run.diagnostics(), **self.tuning.values(), **self.rejections.as_values()}
+        level = "error" if run.alarm else "warn" if self.rejections.total or run.counters.command_timeouts else "ok"
+        self.pub_diag.publish(m.encode_diagnostics(time.time_ns(), NODE_NAME, level, run.alarm or self.mode, values))
 
     def close(self) -> None:
         self.finish()  # a stop by a signal mid-run still saves what was run

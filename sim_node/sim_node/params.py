@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from railmpc_core.graph import MODES
+from railmpc_core.loop.guard import ActuatorRating
 from railmpc_core.loop.lockstep import LockstepTimeouts
 from railmpc_core.loop.realtime import RealtimeLimits
 from railmpc_msgs_py.params import ParamSpec
 from railmpc_msgs_py.runtime import AFFINITY_PARAM, CPU_LATENCY_PARAM, PRIORITY_PARAM
 
-LOCKSTEP, REALTIME = LockstepTimeouts(), RealtimeLimits()
+LOCKSTEP, REALTIME, RATING = LockstepTimeouts(), RealtimeLimits(), ActuatorRating()
 PARAMS = (
     ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
     ParamSpec("mode", "lockstep", "lockstep (deterministic) or realtime (1 kHz wall clock)", True, choices=MODES),
@@ -16,9 +17,10 @@ PARAMS = (
     ParamSpec(
         "command_timeout",
         REALTIME.command_timeout,
-        "realtime: zero force when the newest command is older than this, s",
+        "realtime: zero force when the newest command is older than this, s (run time: lower only)",
         low=0.001,
         high=1.0,
+        tighten_only=True,
     ),
     ParamSpec(
         "track_hold",
@@ -30,11 +32,28 @@ PARAMS = (
         high=1000,
     ),
     ParamSpec(
+        "actuator_max_force",
+        RATING.max_force,
+        "the actuator's rating: it never applies more, whatever it is commanded, N per actuator",
+        read_only=True,
+        low=1.0,
+        high=1e6,
+    ),
+    ParamSpec(
+        "actuator_slew_rate",
+        RATING.max_slew_rate,
+        "the actuator's own slew-rate limit (zero force is applied at once), N/s",
+        read_only=True,
+        low=1.0,
+        high=1e12,
+    ),
+    ParamSpec(
         "lockstep_command_timeout",
         LOCKSTEP.command,
-        "lockstep: wall time to wait for the command of a step before applying zero force, s",
+        "lockstep: wall time to wait for the command of a step before applying zero force, s (run time: lower only)",
         low=0.1,
         high=3600.0,
+        tighten_only=True,
     ),
     ParamSpec(
         "track_timeout",

@@ -1,4 +1,5 @@
-"""The controller node as a process: watchdog on a stalled loop, e-stop, refused parameter changes."""
+"""The controller node as a process: watchdog on a stalled loop, e-stop (released by the operator only),
+refused parameter changes (a safety limit may only be tightened at run time)."""
 
 from __future__ import annotations
 
@@ -85,7 +86,9 @@ def test_estop_latches_zero_until_reset_and_parameter_changes_are_checked(tmp_pa
         commands = probe.record(c.ACTUATOR_TOPIC, c.JointState, c.CONTROL_QOS, decode_actuator)
         pub = probe.publisher(c.VEHICLE_TOPIC, c.JointState, c.CONTROL_QOS)
         estop = probe.publisher(c.ESTOP_TOPIC, c.Bool, c.ESTOP_QOS)
-        graph.start("controller", controller="skyhook", skyhook_corner_hz=0.0, watchdog_timeout=1.0)
+        release = tmp_path / "estop-release"
+        graph.start("controller", controller="skyhook", skyhook_corner_hz=0.0, watchdog_timeout=1.0,
+                    estop_release_file=str(release))
         wait_for(
             lambda: pub.get_subscription_count() > 0 and probe.node.count_publishers(c.ACTUATOR_TOPIC) > 0,
             20.0,
@@ -133,6 +136,14 @@ def test_estop_latches_zero_until_reset_and_parameter_changes_are_checked(tmp_pa
         assert ok.results[0].successful
         send(20)
         wait_for(lambda: np.allclose(commands[-1][1].forces, -500.0), 5.0, "the clamp at 500 N")
+        # ... but no peer may loosen a safety limit at run time: that needs a restart by the operator
+        for name, looser in (("max_force", 50e3), ("max_slew_rate", 1e12)):
+            result = call(probe, SetParameters, "/controller/set_parameters",
+                          SetParameters.Request(parameters=[value(name, looser)]))
+            assert not result.results[0].successful, name
+            assert "loosens the safety limit" in result.results[0].reason, result.results[0].reason
+        send(20)
+        wait_for(lambda: np.allclose(commands[-1][1].forces, -500.0), 5.0, "the clamp still at 500 N")
 
         estop.publish(encode_estop(True))
         wait_for(lambda: commands[-1][1].safety, 5.0, "the e-stop zero")
@@ -144,8 +155,20 @@ def test_estop_latches_zero_until_reset_and_parameter_changes_are_checked(tmp_pa
         send(10)
         time.sleep(0.1)
         assert not commands[-1][1].forces.any()
+        release.write_text("stale")  # written before the stop would not count; this one is after it
+        release.chmod(0o666)  # writable by others: refused
         reset = call(probe, Trigger, "/controller/reset_estop", Trigger.Request())
-        assert reset.success
+        assert not reset.success and "writable by group or others" in reset.message
+        release.unlink()
+        reset = call(probe, Trigger, "/controller/reset_estop", Trigger.Request())  # any peer, no file: refused
+        assert not reset.success and "is not there" in reset.message
+        send(10)
+        assert not commands[-1][1].forces.any(), "still stopped"
+        release.write_text("operator")  # the operator, on this machine
+        release.chmod(0o600)
+        reset = call(probe, Trigger, "/controller/reset_estop", Trigger.Request())
+        assert reset.success, reset.message
+        assert not release.exists(), "one release per file"
         send(20)
         wait_for(lambda: np.allclose(commands[-1][1].forces, -500.0), 5.0, "force after the reset")
         assert graph.procs["controller"].poll() is None, "the controller kept running"

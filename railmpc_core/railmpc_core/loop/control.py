@@ -1,7 +1,9 @@
 """The controller side's per-sample logic: a measurement in, the safe force out, everything counted.
 
-For each measurement m[k] (stamp t_k, already decoded): the stamp must be on the sample grid and not
-older than the newest one; a repeated stamp (the lock-step sim re-asking) re-sends the command already
+For each measurement m[k] (stamp t_k, already decoded): the stamp must be on the sample grid, not
+older than the newest one and not far ahead of it (railmpc_core.loop.samples.AheadLimit: MAX_AHEAD samples
+plus twice the wall time since the newest, so one message stamped far in the future is rejected, not
+adopted); a repeated stamp (the lock-step sim re-asking) re-sends the command already
 computed for it, so the controller is stepped exactly once per sample. Otherwise u[k] =
 controller.step(m[k]) goes through the safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew,
 watchdog, latched e-stop) to the driver. `values()` gives the diagnostics: the gain path of the last
@@ -20,7 +22,9 @@ from railmpc_core.arrays import Vector
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.loop.safety import SafeActuator
-from railmpc_core.loop.samples import SampleClock, StampGuard
+from railmpc_core.loop.samples import AheadLimit, SampleClock, StampGuard
+
+MAX_AHEAD = 100  # samples a measurement stamp may jump ahead of the newest (plus the wall time since it)
 
 
 @runtime_checkable
@@ -39,7 +43,7 @@ class ControlLoop:
                  source: str, timer: Callable[[], float] = time.perf_counter) -> None:
         self.controller, self.safety, self.clock, self.period = controller, safety, clock, period
         self.source, self.timer = source, timer
-        self.guard = StampGuard(source)
+        self.guard = StampGuard(source, AheadLimit(MAX_AHEAD, clock.dt_ns))
         self.reporter = controller if isinstance(controller, ReportsGainPath) else None
         self.linear_steps: Counter[GainPath] = Counter()
         self.steps = 0
@@ -48,7 +52,7 @@ class ControlLoop:
 
     def on_measurement(self, stamp_ns: int, m: Vector) -> Vector | None:
         """The force written for m[k] (stamp t_k, N), None if nothing was; InputError when the stamp is off
-        the grid or older than the newest."""
+        the grid, older than the newest or too far ahead of it."""
         self.clock.step(stamp_ns, self.source)
         if self.guard.check(stamp_ns):  # a repeat: the cached command again
             cached = self.safety.cached

@@ -1,5 +1,6 @@
 """What the plant side of the graph shares in both modes: the plant, the sample grid, the track buffer,
-the run's record and counters, and the output of a step.
+the run's record and counters, the actuator's own defences (railmpc_core.loop.guard: the pinned command
+writer, rating clamp, slew, e-stop), and the output of a step.
 
 A step k produces a `StepOutput` (m[k] and what the suspension topic carries) that the sim node
 publishes; `advance` applies u[k] and w[k] and records them. `PlantRun.summary()` is the run's summary
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from railmpc_core.arrays import Matrix, Vector
+from railmpc_core.loop.guard import ActuatorGuard, ActuatorRating, WriterPin
 from railmpc_core.loop.handshake import RunDescriptor
 from railmpc_core.loop.samples import InputError, SampleClock, StampGuard
 from railmpc_core.measurement import DEFLECTIONS, N_MEASUREMENTS, STATE
@@ -43,6 +45,8 @@ class PlantCounters:
     late_track: int = 0
     stale_track: int = 0
     sim_overruns: int = 0
+    stalls: int = 0
+    stall_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -66,8 +70,10 @@ class PlantRun:
     """The plant, its n steps on the clock's grid, the record of m[k], u[k], w[k] and publication times."""
 
     def __init__(self, plant: Plant, n: int, clock: SampleClock, run: RunDescriptor, deflection_rate: Matrix,
-                 now: Clock, command_source: str, track_source: str) -> None:
+                 now: Clock, command_source: str, track_source: str, rating: ActuatorRating | None = None) -> None:
         self.plant, self.n, self.clock, self.run, self.now = plant, n, clock, run, now
+        self.actuator = ActuatorGuard(rating or ActuatorRating(), plant.model.dt)  # the actuator's own limits
+        self.writer = WriterPin(command_source)  # the one command writer obeyed
         self.rate_x = deflection_rate  # (2, 10): secondary deflection rates from the state
         self.command_source, self.track_source = command_source, track_source
         self.counters = PlantCounters()
@@ -87,13 +93,13 @@ class PlantRun:
 
     @classmethod
     def for_vehicle(cls, vehicle: VehicleParams, duration: float, mode: str, now: Clock, source: str,
-                    command_source: str, track_source: str) -> PlantRun:
+                    command_source: str, track_source: str, rating: ActuatorRating | None = None) -> PlantRun:
         """The run of `duration` s (`source` names where it came from) of this vehicle, from rest."""
         clock = SampleClock.from_seconds(vehicle.sample_time)
         n = n_samples(duration, vehicle.sample_time, source)
         run = RunDescriptor(mode, n, vehicle.fingerprint)
         plant = Plant(discrete_model(vehicle))
-        return cls(plant, n, clock, run, deflection_rates(vehicle), now, command_source, track_source)
+        return cls(plant, n, clock, run, deflection_rates(vehicle), now, command_source, track_source, rating)
 
     # ---- inputs ----------------------------------------------------------------------------------
     def take_track(self, stamp_ns: int, w: Vector) -> int:
@@ -126,8 +132,10 @@ class PlantRun:
         return StepOutput(k, self.clock.stamp(k), m, self.rate_x @ m[STATE], self.plant.u_prev, announce)
 
     def advance(self, u: Vector, w: Vector) -> None:
-        """x[k+1] = A x[k] + B1 w[k] + B2 u[k]; records u[k], w[k]."""
+        """x[k+1] = A x[k] + B1 w[k] + B2 u[k], u[k] as the actuator applies the command (ActuatorGuard:
+        rating clamp, slew, e-stop); records u[k], w[k]."""
         k = self.k
+        u = self.actuator.apply(u)
         self.u_rec[k], self.w_rec[k] = u, w
         self.plant.advance(u, w)
         self.t_last = self.now()
@@ -139,6 +147,16 @@ class PlantRun:
         """End the run (at its last step, or early with the reason)."""
         if not self.finished:
             self.finished, self.fault = True, fault
+
+    def diagnostics(self) -> dict[str, object]:
+        """The run's state for /diagnostics: step, counters, the actuator's and the command writer's."""
+        return {"step": self.k, "steps": self.n, "finished": self.finished, "fault": self.fault or "",
+                **asdict(self.counters), **self.actuator.values(), **self.writer.values()}
+
+    @property
+    def alarm(self) -> str | None:
+        """Why the run needs attention now (a fault, a second command writer), or None."""
+        return self.fault or self.writer.alarm
 
     # ---- end of run ------------------------------------------------------------------------------
     def summary(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -152,6 +170,8 @@ class PlantRun:
             "steps_per_s": (steps - 1) / wall if wall > 0 else 0.0,
             "fault": self.fault,
             **asdict(self.counters),
+            **self.actuator.values(),
+            **self.writer.values(),
             **(extra or {}),
         }
         if self.run.mode == "realtime":

@@ -10,13 +10,18 @@ The node waits for each deadline t0 + k dt (taking commands and track samples as
   was stalled) is also counted in `late_commands_sim_behind`;
 - w[k-1] missing: the last sample is held for at most `track_hold` samples (counted in `late_track`);
   beyond that the run stops with a fault: the plant is never driven by a held value silently;
+- a stall (the sim itself stopped: SIGSTOP, a host pause) of more than `max_lag` behind its schedule is not
+  caught up in a burst: the schedule restarts from the current time (t0 moves by the lag, counted in
+  `stalls` and `stall_time_s`), so the plant pauses with the sim; the first tick after it applies zero
+  force (its newest command is older than `command_timeout`) and the loop resumes with fresh commands.
+  A lag up to `max_lag` is caught up (ticks back to back, each taking the messages that came);
 - the sensor-to-command latency of step j is the receive time of the first command stamped t_j minus the
   time m[j] went out (both on the node's monotonic clock).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from railmpc_core.arrays import Vector
 from railmpc_core.loop.plant_run import ZERO, PlantRun, StepOutput
@@ -26,10 +31,12 @@ SIM_BEHIND = 0.25  # periods: m[k] published later than this after its deadline 
 
 @dataclass(frozen=True)
 class RealtimeLimits:
-    """command_timeout: s of wall time a command stays valid; track_hold: samples w may be held."""
+    """command_timeout: s of wall time a command stays valid; track_hold: samples w may be held; max_lag: s
+    behind schedule beyond which the schedule restarts from now (a stall) instead of catching up."""
 
     command_timeout: float = 0.01
     track_hold: int = 100
+    max_lag: float = 0.05
 
 
 class RealtimeTicker:
@@ -44,7 +51,7 @@ class RealtimeTicker:
         self.held = 0  # consecutive samples with the track held
 
     def set_command_timeout(self, seconds: float) -> None:
-        self.limits = RealtimeLimits(seconds, self.limits.track_hold)
+        self.limits = replace(self.limits, command_timeout=seconds)
 
     def on_track(self, stamp_ns: int, w: Vector) -> list[StepOutput]:
         """Buffer w[j] (nothing to publish: the ticks publish)."""
@@ -72,12 +79,18 @@ class RealtimeTicker:
         return self._output()
 
     def time_left(self, now: float) -> float:
-        """Seconds until the next deadline (0 when it has passed; more than a period late is an overrun)."""
+        """Seconds until the next deadline (0 when it has passed; more than a period late is an overrun, more
+        than `max_lag` a stall: the schedule restarts from now)."""
         deadline = self.t0 + (self.run.k + 1) * self.dt
         if now < deadline:
             return deadline - now
-        if now > deadline + self.dt:
-            self.run.counters.sim_overruns += 1
+        lag, c = now - deadline, self.run.counters
+        if lag > self.limits.max_lag:
+            self.t0 += lag
+            c.stalls += 1
+            c.stall_time_s += lag
+        elif lag > self.dt:
+            c.sim_overruns += 1
         return 0.0
 
     def tick(self, now: float) -> StepOutput | None:

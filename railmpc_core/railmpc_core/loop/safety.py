@@ -83,6 +83,7 @@ class SafeActuator:
         self.clock = clock
         self.lock = threading.RLock()
         self.latched = False
+        self.latched_at = 0.0
         self.active = False
         self.prev_stamp: int | None = None
         self.prev_out: Vector = ZERO.copy()  # what the actuator holds now
@@ -165,6 +166,8 @@ class SafeActuator:
         with self.lock:
             if not self.latched and self.logger is not None:
                 self.logger.warning("emergency stop engaged: zero force until reset")
+            if not self.latched:
+                self.latched_at = time.time()  # wall time: compared with the operator's release file (loop.operator)
             self.latched = True
             self.counters["estops"] += 1
             self.prev_out, self.prev_stamp = ZERO.copy(), None

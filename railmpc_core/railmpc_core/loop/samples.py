@@ -8,13 +8,16 @@ stamps in order, `InputError` is the one error a rejected input raises (the ROS 
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from railmpc_core.graph import NS_PER_S, to_ns
 
 # The kinds of fault an input can have; diagnostics count rejections under these names.
-KINDS = ("type", "names", "length", "non_finite", "stamp", "out_of_order", "stale")
+# "writer": from a publisher other than the stream's pinned writer (railmpc_core.loop.guard.WriterPin).
+KINDS = ("type", "names", "length", "non_finite", "stamp", "out_of_order", "stale", "writer")
 
 
 class InputError(ValueError):
@@ -68,19 +71,47 @@ class SampleClock:
         return k
 
 
-class StampGuard:
-    """Stamps on one stream must not go backwards: equal = a repeat (allowed, reported), older = rejected."""
+@dataclass(frozen=True)
+class AheadLimit:
+    """How far ahead of the newest stamp a stream may jump: `samples` of `dt_ns`, plus the wall time since
+    the newest stamp came (`now`, monotonic s) converted to samples, times 2 (a stream that was cut off for
+    a while resumes where its sender is now; a single message far in the future is not adopted)."""
 
-    def __init__(self, source: str) -> None:
-        self.source = source
+    samples: int
+    dt_ns: int
+    now: Callable[[], float] = time.monotonic
+
+    def bound(self, newest: int, since: float) -> int:
+        """The largest acceptable stamp, ns, when the newest accepted one is `newest` (received at `since`)."""
+        elapsed = max(self.now() - since, 0.0)
+        return newest + self.samples * self.dt_ns + int(2 * elapsed * NS_PER_S)
+
+
+class StampGuard:
+    """Stamps on one stream must not go backwards: equal = a repeat (allowed, reported), older = rejected.
+
+    With `ahead`, a stamp beyond `AheadLimit.bound` of the newest (t = 0 before the first: every run starts
+    there) is rejected too (kind "stamp") and does not become the reference, so one message stamped far in
+    the future cannot make the stream's later, genuine stamps look out of order."""
+
+    def __init__(self, source: str, ahead: AheadLimit | None = None) -> None:
+        self.source, self.ahead = source, ahead
         self.newest: int | None = None
+        self.since = ahead.now() if ahead is not None else 0.0
 
     def check(self, stamp_ns: int) -> bool:
-        """True when `stamp_ns` repeats the newest stamp, False when it is newer; raises when older."""
+        """True when `stamp_ns` repeats the newest stamp, False when it is newer; raises when older or too far
+        ahead."""
         if self.newest is not None and stamp_ns < self.newest:
             raise InputError(
                 self.source, "out_of_order", f"stamp {stamp_ns} ns is older than the newest seen ({self.newest} ns)"
             )
+        if self.ahead is not None:
+            bound = self.ahead.bound(self.newest or 0, self.since)
+            if stamp_ns > bound:
+                raise InputError(self.source, "stamp", f"stamp {stamp_ns} ns is beyond the next expected samples "
+                                 f"(newest {self.newest} ns, at most {bound} ns): not adopted")
+            self.since = self.ahead.now()
         repeat = stamp_ns == self.newest
         self.newest = stamp_ns
         return repeat

@@ -2,9 +2,13 @@
 
 On every step message (stamp t_k, the run's descriptor) the feeder returns the samples to publish: those
 up to k + lookahead it has not sent yet; a repeated stamp (the sim is waiting, a sample may have been
-lost) re-sends w[k..]. The first descriptor fixes the run: the track is generated for its number of
-steps (the sim owns the duration), after checking that the sim's vehicle is this node's and that a
-duration set explicitly on this node agrees; a mismatch is a ConfigError naming both values.
+lost) re-sends w[k..]. A step stamp more than MAX_AHEAD samples (plus twice the wall time since the
+newest) ahead of the newest is rejected and not adopted, in both modes; in lock-step also one beyond the
+samples sent (the sim cannot be past them). The mode is the run's, fixed by the first descriptor: a
+message with another descriptor (a frame_id saying "realtime" in a lock-step run) is rejected. The first
+descriptor fixes the run: the track is generated for its number of steps (the sim owns the duration),
+after checking that the sim's vehicle is this node's and that a duration set explicitly on this node
+agrees; a mismatch is a ConfigError naming both values.
 """
 
 from __future__ import annotations
@@ -14,7 +18,9 @@ from collections.abc import Callable
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.errors import ConfigError
 from railmpc_core.loop.handshake import RunDescriptor
-from railmpc_core.loop.samples import InputError, SampleClock, StampGuard
+from railmpc_core.loop.samples import AheadLimit, InputError, SampleClock, StampGuard
+
+MAX_AHEAD = 100  # samples a step stamp may jump ahead of the newest (plus the wall time since it)
 
 
 class TrackFeeder:
@@ -25,7 +31,7 @@ class TrackFeeder:
                  clock: SampleClock, source: str) -> None:
         self.make, self.vehicle, self.steps, self.lookahead = make, vehicle, steps, lookahead
         self.clock, self.source = clock, source
-        self.guard = StampGuard(source)
+        self.guard = StampGuard(source, AheadLimit(MAX_AHEAD, clock.dt_ns))
         self.run: RunDescriptor | None = None
         self.w: Matrix | None = None
         self.sent = -1  # highest sample index published

@@ -80,3 +80,38 @@ def test_the_run_ends_after_its_last_sample(clock: FakeClock) -> None:
     outputs = [t.tick(clock()) for _ in range(3)]
     assert [o.k if o else None for o in outputs] == [1, 2, None]
     assert t.run.finished and t.run.fault is None and t.run.k == 3
+
+
+def test_after_a_stall_the_schedule_restarts_from_now_and_the_loop_takes_fresh_commands(clock: FakeClock) -> None:
+    t = ticker(clock, duration=0.05, command_timeout=0.01)
+    t.start(clock())
+    t.on_command(0, np.array([3.0, 3.0]), False, clock())
+    clock.advance(DT)
+    t.tick(clock())
+    clock.advance(4.0)  # SIGSTOP ... SIGCONT
+    assert t.time_left(clock()) == 0.0
+    c = t.run.counters
+    assert c.stalls == 1 and c.stall_time_s == pytest.approx(4.0 - DT) and c.sim_overruns == 0
+    assert t.time_left(clock()) == 0.0, "the next deadline is now, not 4000 periods ago"
+    out = t.tick(clock())
+    assert out is not None and not t.run.u_rec[1].any(), "the 4 s old command is not applied"
+    assert t.time_left(clock()) == pytest.approx(DT), "one period to the next tick: no catch-up burst"
+    t.on_command(out.stamp_ns, np.array([7.0, 7.0]), False, clock())
+    clock.advance(DT)
+    t.tick(clock())
+    np.testing.assert_array_equal(t.run.u_rec[2], [7.0, 7.0])
+
+
+def test_the_actuator_side_clamps_slews_and_obeys_the_estop_whoever_commands(clock: FakeClock) -> None:
+    t = ticker(clock, duration=0.05)
+    t.start(clock())
+    for k, forces in enumerate(([1e6, -1e6], [1e6, -1e6])):
+        t.on_command(k * DT_NS, np.array(forces), False, clock())
+        clock.advance(DT)
+        t.tick(clock())
+    np.testing.assert_array_equal(t.run.u_rec[:2], [[20e3, -20e3], [40e3, -40e3]])  # 2e7 N/s, 1 ms
+    t.run.actuator.estop(True)
+    t.on_command(2 * DT_NS, np.array([1e3, 1e3]), False, clock())
+    clock.advance(DT)
+    t.tick(clock())
+    assert not t.run.u_rec[2].any()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from railmpc_core.loop.samples import KINDS, InputError, Rejections, SampleClock, StampGuard, stamp_to_ns
+from railmpc_core.loop.samples import KINDS, AheadLimit, InputError, Rejections, SampleClock, StampGuard, stamp_to_ns
 
 
 def test_the_clock_maps_stamps_to_steps_and_refuses_stamps_between_samples() -> None:
@@ -51,3 +51,23 @@ def test_rejections_are_counted_and_logged_once_per_kind() -> None:
     values = r.as_values()
     assert values["rejected[/railmpc/track:non_finite]"] == 5 and values["rejected_total"] == 7
     assert set(KINDS) <= {k.removeprefix("rejected_") for k in values}
+
+
+def test_a_stamp_far_ahead_is_rejected_and_not_adopted_but_a_stream_resumes_after_an_outage() -> None:
+    class Wall:
+        t = 10.0
+
+        def __call__(self) -> float:
+            return self.t
+
+    wall = Wall()
+    guard = StampGuard("/railmpc/vehicle", AheadLimit(100, 1_000_000, wall))
+    with pytest.raises(InputError, match="beyond the next expected samples"):
+        guard.check(101_000_000)  # before the first: the run starts at t = 0
+    assert guard.check(0) is False and guard.check(1_000_000) is False
+    with pytest.raises(InputError, match="not adopted") as err:
+        guard.check(100_000 * 1_000_000_000)  # t = 100 000 s
+    assert err.value.kind == "stamp" and guard.newest == 1_000_000
+    assert guard.check(2_000_000) is False, "the genuine stream goes on"
+    wall.t += 2.0  # a 2 s outage: the stream resumes where its sender is now, 2000 samples on
+    assert guard.check(2_002_000_000) is False
