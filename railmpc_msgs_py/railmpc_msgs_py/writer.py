@@ -54,12 +54,16 @@ class _MessageInfo(ctypes.Structure):  # rmw_message_info_t
 
 
 def _library(name: str) -> ctypes.CDLL:
-    """A ROS 2 library from the environment's prefix (the wheels put them in <venv>/lib), else the loader's."""
+    """A ROS 2 library from the environment's prefix (the wheels put them in <venv>/lib), else the loader's.
+
+    Loaded as a PyDLL: its calls keep the GIL (a take does not block). A CDLL call releases it, and in a
+    SCHED_FIFO process the normal-priority executor thread can then take the GIL and be preempted holding
+    it, stalling the 1 kHz thread for milliseconds (seen: most commands timed out)."""
     for prefix in [sys.prefix, *os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)]:
         path = Path(prefix) / "lib" / name
         if prefix and path.exists():
-            return ctypes.CDLL(str(path))
-    return ctypes.CDLL(name)
+            return ctypes.PyDLL(str(path))
+    return ctypes.PyDLL(name)
 
 
 _rcl: ctypes.CDLL | None = None

@@ -1,5 +1,7 @@
 """Bad messages injected on every subscribed topic during a lock-step run: all rejected and counted
-(and logged once per kind), nothing reaches an actuator, and the run still equals the core to the bit."""
+(and logged once per kind), nothing reaches an actuator, and the run still equals the core to the bit. A
+single message far ahead (a measurement at t = 100 000 s, a step 1000 s on) is rejected, not adopted; a
+command from any writer but the controller is refused."""
 
 from __future__ import annotations
 
@@ -52,7 +54,6 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
             topic: probe.publisher(topic, c.TOPIC_TYPES[topic], qos)
             for topic, qos in (
                 (c.VEHICLE_TOPIC, c.CONTROL_QOS),
-                (c.ACTUATOR_TOPIC, c.CONTROL_QOS),
                 (c.TRACK_TOPIC, c.TRACK_QOS),
                 (c.STEP_TOPIC, c.STEP_QOS),
             )
@@ -74,9 +75,14 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
             "sim", duration=DURATION, output_dir=str(tmp_path), diagnostics_period=0.2, min_vehicle_subscribers=2
         )
         # every injecting publisher matched to its node (the vehicle one also to this probe's own reader)
-        wanted = {c.VEHICLE_TOPIC: 2, c.ACTUATOR_TOPIC: 1, c.TRACK_TOPIC: 1, c.STEP_TOPIC: 1}
+        wanted = {c.VEHICLE_TOPIC: 2, c.TRACK_TOPIC: 1, c.STEP_TOPIC: 1}
         wait_for(lambda: all(raw[t].get_subscription_count() >= n for t, n in wanted.items()), 30.0, "discovery")
         wait_for(lambda: bool(vehicle) and vehicle[-1][1].stamp_ns > 100_000_000, 30.0, "the run under way")
+        # a second command writer joins once the sim has pinned the controller's (a writer matched before
+        # would leave none pinned: the run would not start)
+        raw[c.ACTUATOR_TOPIC] = probe.publisher(c.ACTUATOR_TOPIC, c.JointState, c.CONTROL_QOS)
+        pubs[c.ACTUATOR_TOPIC] = Paced(raw[c.ACTUATOR_TOPIC])
+        wait_for(lambda: raw[c.ACTUATOR_TOPIC].get_subscription_count() >= 1, 30.0, "discovery of the second writer")
 
         injected: dict[str, set[str]] = {t: set() for t in pubs}
         for _ in range(8):  # each kind several times: a best-effort depth-1 reader may drop one
@@ -87,6 +93,8 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
                 injected[c.VEHICLE_TOPIC].add(kind)
             pubs[c.VEHICLE_TOPIC].publish(encode_vehicle(0, np.ones(15)))  # older than the newest seen
             injected[c.VEHICLE_TOPIC].add("out_of_order")
+            pubs[c.VEHICLE_TOPIC].publish(encode_vehicle(100_000 * 10**9, np.ones(15)))  # t = 100 000 s: not adopted
+            pubs[c.VEHICLE_TOPIC].publish(encode_vehicle(k_ns + 1_000_000 + 1, np.ones(15)))  # t_k+1 + 1 ns: off grid
             # the actuator topic (sim's input)
             for kind, msg in bad_joint_states(encode_actuator(k_ns, [1e3, 1e3]), "effort").items():
                 pubs[c.ACTUATOR_TOPIC].publish(msg)
@@ -96,7 +104,10 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
             not_zero = encode_actuator(k_ns, [0.0, 0.0], safety=True)
             not_zero.effort = [5.0, 0.0]  # a "safety" command that is not zero
             pubs[c.ACTUATOR_TOPIC].publish(not_zero)
-            injected[c.ACTUATOR_TOPIC] |= {"stamp", "type"}
+            pubs[c.ACTUATOR_TOPIC].publish(encode_actuator(k_ns, [1e3, 1e3]))  # a valid command, another writer
+            # this probe is not the command writer the sim pinned: all its commands are refused as such,
+            # before their contents are looked at (railmpc_core.loop.guard.WriterPin)
+            injected[c.ACTUATOR_TOPIC] = {"writer"}
             # the track topic (sim's input)
             for kind, msg in bad_joint_states(encode_track(k_ns + 50_000_000, [0.1, 0.1]), "velocity").items():
                 pubs[c.TRACK_TOPIC].publish(msg)
@@ -107,6 +118,10 @@ def test_bad_messages_on_every_subscribed_topic(tmp_path: Path) -> None:
             bad_mode.frame_id = "fast"
             pubs[c.STEP_TOPIC].publish(bad_mode)
             pubs[c.STEP_TOPIC].publish(encode_step(k_ns + 1, run))
+            future = encode_step(k_ns + 10**12, run)  # a future step claiming real time: the lock-step check holds
+            future.frame_id = RunDescriptor("realtime", run.steps, run.vehicle).encode()
+            pubs[c.STEP_TOPIC].publish(future)
+            pubs[c.STEP_TOPIC].publish(encode_step(k_ns + 10**12, run))  # the run's descriptor, far ahead
             injected[c.STEP_TOPIC] |= {"names", "stamp"}
             time.sleep(0.05)
         assert graph.wait("sim", 60.0) == 0
