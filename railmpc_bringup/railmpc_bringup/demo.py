@@ -16,22 +16,22 @@ printed. Progress goes to stderr.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from railmpc_core.cli.common import ArgumentParser, finite_float
+from railmpc_core.cli.common import ArgumentParser, controller_list, finite_float, json_text, seed
 from railmpc_core.cli.rms_commands import check_run_span
-from railmpc_core.controllers.factory import CONTROLLER_NAMES, make_controller
-from railmpc_core.errors import EXIT_FAILED, ConfigError
+from railmpc_core.controllers.factory import make_controller
+from railmpc_core.errors import EXIT_FAILED
 from railmpc_core.params import load_params
 from railmpc_core.predict import predict_rms
 from railmpc_core.report import ACC_KEYS, DEFAULT_SKIP, END_KEYS, format_table, rms_span
 
 from railmpc_bringup import up
+from railmpc_bringup.supervise import StopSignals
 
 DEFAULT_CONTROLLERS = "passive,skyhook,mpc"
 DEFAULT_DURATION = 40.0
@@ -58,17 +58,23 @@ def up_command(name: str, args: argparse.Namespace, run_dir: Path) -> list[str]:
     return command + (["--params", args.params] if args.params else [])
 
 
-def run_graph(name: str, args: argparse.Namespace, run_dir: Path) -> dict[str, Any]:
+class Stopped(Exception):
+    """SIGINT or SIGTERM stopped the demo during a run (the graph is down, the log finished)."""
+
+
+def run_graph(name: str, args: argparse.Namespace, run_dir: Path, signals: StopSignals) -> dict[str, Any]:
     parser = ArgumentParser(prog="railmpc up")
     up.add_arguments(parser)
     command = up_command(name, args, run_dir)
     progress(f"railmpc up {' '.join(command)}")
     start = time.monotonic()
-    result = up.run_up(parser.parse_args(command))
-    complete = result["steps"] == result["steps_expected"] and all(c == 0 for c in result["exit_codes"].values())
+    result = up.run_up(parser.parse_args(command), signals)
+    if signals.requested:
+        raise Stopped(f"stopped by {signals.name} during the {name} run; its logs in {run_dir}")
+    failures = up.run_failures(result)
     record = result.get("record") or {}
-    if not complete or not record.get("path"):
-        raise RuntimeError(f"the {name} run did not complete (exit codes {result['exit_codes']}); logs in {run_dir}")
+    if failures or not record.get("path"):
+        raise RuntimeError(f"the {name} run failed: {'; '.join(failures) or 'nothing recorded'}; logs in {run_dir}")
     progress(
         f"  {name}: {result['steps']} steps in {time.monotonic() - start:.0f} s "
         f"({result['steps_per_s']:.0f} steps/s), {record['messages']} messages in {record['path']}"
@@ -114,26 +120,26 @@ def summary_table(runs: list[dict[str, Any]]) -> str:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The demo; a run that fails (a node, the recorder, a log) is one line on stderr and exit status 1."""
+    """The demo; a run that fails (a node, the recorder, a log) is one line on stderr and exit status 1;
+    SIGINT/SIGTERM stop the current run's graph (nodes first, recorder last) and exit 130/143."""
     from recorder.analyse import LogError
 
-    try:
-        return run_demo(args)
-    except (RuntimeError, FileNotFoundError, LogError) as exc:
-        sys.stderr.write(f"railmpc demo: error: {exc}\n")
-        return EXIT_FAILED
+    with StopSignals() as signals:
+        try:
+            return run_demo(args, signals)
+        except Stopped as exc:
+            sys.stderr.write(f"railmpc demo: {exc}\n")
+            return signals.exit_status
+        except (RuntimeError, FileNotFoundError, LogError) as exc:
+            sys.stderr.write(f"railmpc demo: error: {exc}\n")
+            return EXIT_FAILED
 
 
-def run_demo(args: argparse.Namespace) -> int:
+def run_demo(args: argparse.Namespace, signals: StopSignals) -> int:
     from recorder.analyse import analyse_run, load_run, run_json
     from recorder.figures import write_figures
 
-    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
-    unknown = [n for n in names if n not in CONTROLLER_NAMES]
-    if not names or unknown:
-        raise ConfigError(
-            f"--controllers: unknown controller(s) {unknown or names} (expected: {', '.join(CONTROLLER_NAMES)})"
-        )
+    names = args.controllers
     p = load_params(args.params)
     check_run_span(args.duration, args.skip, p.sample_time)
     up.select_domain_id(args.domain_id, os.environ)  # a bad $ROS_DOMAIN_ID: refused before the first run
@@ -143,7 +149,7 @@ def run_demo(args: argparse.Namespace) -> int:
     runs, series = [], []
     for i, name in enumerate(names, start=1):
         progress(f"[{i}/{len(names)}] {name}")
-        result = run_graph(name, args, folder / name)
+        result = run_graph(name, args, folder / name, signals)
         log = load_run(result["record"]["path"])
         measured = run_json(log, analyse_run(log, args.skip), args.skip)
         linear = make_controller(name, p).linear_form()
@@ -154,9 +160,9 @@ def run_demo(args: argparse.Namespace) -> int:
     figures = [str(f) for f in write_figures(series, folder / "figures", args.skip)]
     out = {"folder": str(folder), "seed": args.seed, "duration_s": args.duration, "skip_s": args.skip}
     out.update(runs=runs, figures=figures)
-    (folder / "demo.json").write_text(json.dumps(out, indent=1, default=str))
+    (folder / "demo.json").write_text(json_text(out, strict=False, indent=1, default=str))
     if args.json:
-        print(json.dumps(out, default=str))
+        print(json_text(out, default=str))
     else:
         print(table_header(args))
         print(summary_table(runs))
@@ -165,11 +171,16 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--controllers", default=DEFAULT_CONTROLLERS, help="comma-separated (default: %(default)s)")
+    parser.add_argument(
+        "--controllers",
+        type=controller_list,
+        default=DEFAULT_CONTROLLERS,
+        help="comma-separated (default: %(default)s)",
+    )
     parser.add_argument(
         "--duration", type=finite_float, default=DEFAULT_DURATION, metavar="S", help="s per run (default: %(default)g)"
     )
-    parser.add_argument("--seed", type=int, default=1, metavar="N", help="random track seed (default: %(default)s)")
+    parser.add_argument("--seed", type=seed, default=1, metavar="N", help="random track seed (default: %(default)s)")
     parser.add_argument(
         "--skip",
         type=finite_float,

@@ -113,8 +113,8 @@ def check_params_file(path: Path, table: Mapping[str, Mapping[str, ParamSpec]]) 
     import yaml
 
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ConfigError(f"--ros-params {path}: {' '.join(str(exc).split())}") from None
     if not isinstance(data, Mapping):
         raise ConfigError(f"--ros-params {path}: expected node names, each with ros__parameters")

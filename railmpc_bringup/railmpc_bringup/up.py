@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from railmpc_core.cli.common import ArgumentParser, finite_float
+from railmpc_core.cli.common import ArgumentParser, finite_float, json_text, seed
 from railmpc_core.cli.rms_commands import check_run_span
 from railmpc_core.controllers.factory import CONTROLLER_NAMES
 from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
@@ -51,6 +51,7 @@ from railmpc_core.graph import MODES
 from railmpc_core.report import DEFAULT_SKIP
 
 from railmpc_bringup.params_yaml import check_params_file, parse_overrides, spec_table
+from railmpc_bringup.supervise import RunLocks, StopSignals, child_options
 
 NODES = (("controller_node", "controller"), ("track_node", "track"), ("sim_node", "sim"))
 STOP_GRACE = 5.0  # s after SIGINT before SIGTERM
@@ -291,18 +292,32 @@ def plan_run(args: argparse.Namespace) -> RunPlan:
     return RunPlan(ws, ros_params, domain_id, dt, skip, n_samples(args.duration, dt), exes)
 
 
-def prepare_run_dir(args: argparse.Namespace) -> Path:
+def prepare_run_dir(args: argparse.Namespace, locks: RunLocks) -> Path:
+    """The run folder, created and locked for this run (ConfigError, one line, when it cannot be, or when a
+    live run holds it); the results of an earlier run in it are removed so they cannot be reported."""
     run_dir = Path(args.run_dir) if args.run_dir else Path(tempfile.mkdtemp(prefix="railmpc-up-"))
-    run_dir.mkdir(parents=True, exist_ok=True)
-    for stale in ("sim_summary.json", "sim_run.npz"):  # a reused --run-dir must not report an older run
-        (run_dir / stale).unlink(missing_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ConfigError(f"--run-dir {run_dir}: exists and is not a directory") from None
+    except OSError as exc:
+        raise ConfigError(f"--run-dir {run_dir}: cannot create it: {exc.strerror}") from None
+    locks.run_dir(run_dir)
+    try:
+        for stale in ("sim_summary.json", "sim_run.npz"):  # a reused --run-dir must not report an older run
+            (run_dir / stale).unlink(missing_ok=True)
+        probe = run_dir / ".railmpc-up.write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"--run-dir {run_dir}: not writable: {exc.strerror}") from None
     return run_dir
 
 
 def start_node(
     args: argparse.Namespace, plan: RunPlan, node: str, env: dict[str, str], run_dir: Path
 ) -> subprocess.Popen[bytes]:
-    """One node's process, its output in RUN_DIR/<node>.log."""
+    """One node's process, its output in RUN_DIR/<node>.log; it dies with this process (supervise)."""
     with open(run_dir / f"{node}.log", "wb") as log:  # the child keeps its own descriptor
         return subprocess.Popen(
             [str(plan.exes[node]), *node_args(args, node, run_dir, plan.ros_params)],
@@ -310,53 +325,132 @@ def start_node(
             stdout=log,
             stderr=subprocess.STDOUT,
             cwd=run_dir,
+            **child_options(),
         )
 
 
-def wait_for_sim(procs: dict[str, subprocess.Popen[bytes]], timeout: float, run_dir: Path) -> None:
-    """Until the sim exits by itself (its run is over), the timeout passes, or another node dies first (then
-    its last log line, usually the one-line error naming the bad value, goes to stderr)."""
+def node_failure(run_dir: Path, node: str, code: int) -> str:
+    """One line: how a node ended and the last line of its log (usually the one-line error naming the value)."""
+    how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with status {code}"
+    try:
+        lines = (run_dir / f"{node}.log").read_text(errors="replace").strip().splitlines()
+    except OSError:
+        lines = []
+    return f"{node} {how}" + (f": {lines[-1].strip()}" if lines else "")
+
+
+def watch_run(
+    procs: dict[str, subprocess.Popen[bytes]],
+    recorder: Any,
+    timeout: float,
+    run_dir: Path,
+    signals: StopSignals,
+) -> list[str]:
+    """Until the sim exits by itself (its run is over), the timeout passes, a stop signal comes, or another
+    node dies first; the reasons the run failed, one line each. A recorder that exits or stalls is reported
+    at once and fails the run, which goes on: its summary comes from the sim's own data."""
     deadline = time.monotonic() + timeout
-    while procs["sim"].poll() is None and time.monotonic() < deadline:
+    reasons: list[str] = []
+    recorder_reason: str | None = None
+    while procs["sim"].poll() is None:
         dead = [n for n, p in procs.items() if n != "sim" and p.poll() is not None]
-        if dead:  # a node died before the run ended: no point waiting for the sim
-            print(f"railmpc up: {', '.join(dead)} exited early; see {run_dir}", file=sys.stderr)
-            for node in dead:
-                lines = (run_dir / f"{node}.log").read_text(errors="replace").strip().splitlines()
-                if lines:
-                    print(f"railmpc up: {node}: {lines[-1]}", file=sys.stderr)
-            return
+        if signals.requested or dead or time.monotonic() > deadline:
+            break
+        if recorder is not None and recorder_reason is None:
+            recorder_reason = recorder.trouble()
+            if recorder_reason is not None:
+                print(f"railmpc up: {recorder_reason}; the run goes on, its summary from the sim", file=sys.stderr)
+                reasons.append(recorder_reason)
         time.sleep(0.05)
+    if signals.requested:
+        reasons.append(f"stopped by {signals.name}")
+    elif procs["sim"].poll() is None and not dead:
+        reasons.append(f"--timeout {timeout:g} s reached before the sim finished its run")
+    for node, proc in procs.items():
+        code = proc.poll()
+        if code is not None and (code != 0 or node != "sim"):
+            reasons.append(node_failure(run_dir, node, code))
+    return reasons
 
 
-def run_up(args: argparse.Namespace) -> dict[str, Any]:
+def finish_recording(recorder: Any, reasons: list[str]) -> dict[str, Any]:
+    """Stop the recorder (last: after every node), whatever state it is in; its result as JSON, never an
+    exception. A file it did not finish is repaired beside it (`<name>.repaired.mcap`, recorder.repair); a
+    recording error joins `reasons`."""
+    from recorder.control import RecorderFailed
+
+    try:
+        result: dict[str, Any] = recorder.stop().to_json()
+    except RecorderFailed as exc:
+        result = {"path": str(recorder.path), "messages": None, "counts": None, "error": str(exc)}
+        result.update(repair_log(Path(recorder.path)))
+    if result.get("error") and not any(r.startswith("recorder") for r in reasons):
+        reasons.append(f"recorder: {result['error']}")
+    return result
+
+
+def repair_log(path: Path) -> dict[str, Any]:
+    """Copy the readable part of an unfinished log into a finished `<name>.repaired.mcap`."""
+    from recorder.analyse import LogError
+    from recorder.mcap_writer import RecordingError
+    from recorder.repair import repair
+
+    target = path.with_suffix(".repaired.mcap")
+    try:
+        counts = repair(path, target)
+    except (LogError, RecordingError, OSError) as exc:
+        return {"repaired": None, "repair_error": str(exc)}
+    return {"repaired": str(target), "repaired_messages": sum(counts.values())}
+
+
+def run_up(args: argparse.Namespace, signals: StopSignals | None = None) -> dict[str, Any]:
+    """One run: checked (`plan_run`), its domain and run folder locked, the graph started, watched and
+    stopped (nodes first, recorder last), summarised. `signals`: SIGINT/SIGTERM stop the run early."""
     plan = plan_run(args)
-    run_dir = prepare_run_dir(args)
+    locks = RunLocks()
+    try:
+        locks.domain(plan.domain_id)
+        run_dir = prepare_run_dir(args, locks)
+        return _run_graph(args, plan, run_dir, signals or StopSignals())
+    finally:
+        locks.release()
+
+
+def _run_graph(args: argparse.Namespace, plan: RunPlan, run_dir: Path, signals: StopSignals) -> dict[str, Any]:
     env = node_env(plan.domain_id, args.discovery_range, plan.ws)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range  # for our own listener
     t_start = time.monotonic()
     recorder = start_recording(args, env, plan.ws) if args.record else None  # first: it must see step 0
     listener: DiagnosticsListener | None = None
     procs: dict[str, subprocess.Popen[bytes]] = {}
+    reasons: list[str] = []
     recording: dict[str, Any] | None = None
     try:
         listener = DiagnosticsListener(plan.domain_id)
         for _, node in NODES:
-            procs[node] = start_node(args, plan, node, env, run_dir)
-        wait_for_sim(procs, args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration, run_dir)
+            if not signals.requested:
+                procs[node] = start_node(args, plan, node, env, run_dir)
+        timeout = args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration
+        if "sim" in procs:
+            reasons = watch_run(procs, recorder, timeout, run_dir, signals)
+        else:  # a signal came while the nodes were starting
+            reasons = [f"stopped by {signals.name}"]
         t_done = time.monotonic()
-        listener.wait_fresh([n for n in procs if n != "sim" and procs[n].poll() is None], t_done, timeout=3.0)
+        if not signals.requested:
+            listener.wait_fresh([n for n in procs if n != "sim" and procs[n].poll() is None], t_done, timeout=3.0)
     finally:
         codes = {node: stop(proc) for node, proc in reversed(list(procs.items()))}
         try:
             if recorder is not None:  # last: after every node has stopped publishing
-                recording = recorder.stop().to_json()
+                recording = finish_recording(recorder, reasons)
         finally:
             if listener is not None:
                 listener.close()
     return {
         **collect_summary(args, plan, run_dir, listener.latest),
         "exit_codes": codes,
+        "failures": reasons,
+        "signal": signals.name or None,
         "wall_time_s": time.monotonic() - t_start,
         "run_dir": str(run_dir),
         "domain_id": plan.domain_id,
@@ -405,7 +499,8 @@ def start_recording(args: argparse.Namespace, env: dict[str, str], ws: Path) -> 
 
     config = {key: getattr(args, key) for key in ("controller", "mode", "duration", "seed", "track", "params")}
     config["node_params"] = [str(p) for p in args.param or []]
-    return start_recorder(args.record, env=env, run_config=config, executable=executable(ws, "recorder", "record"))
+    exe = executable(ws, "recorder", "record")
+    return start_recorder(args.record, env=env, run_config=config, executable=exe, popen_options=child_options())
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -414,7 +509,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--mode", choices=MODES, default="lockstep", help="run mode (default: %(default)s)")
     parser.add_argument("--duration", type=_positive, default=2.0, metavar="S", help="run length in s (default: 2)")
-    parser.add_argument("--seed", type=int, default=1, metavar="N", help="random track seed (default: 1)")
+    parser.add_argument("--seed", type=seed, default=1, metavar="N", help="random track seed (default: 1)")
     parser.add_argument(
         "--track",
         default="random",
@@ -504,38 +599,57 @@ def _positive(text: str) -> float:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
+    """`railmpc up`: 0 for a complete run, 1 for a failed one (the reasons on stderr, the summary still
+    printed), 2 for a usage error, 128 + N when signal N (SIGINT, SIGTERM) stopped it."""
     from recorder.control import RecorderFailed
 
-    try:
-        result = run_up(args)
-    except (ConfigError, FileNotFoundError) as exc:
-        print(f"railmpc up: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except RecorderFailed as exc:  # e.g. an unwritable --record directory
-        print(f"railmpc up: error: --record {args.record}: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    ok = result["steps"] > 0 and result["steps_expected"] == result["steps"]
-    ok = ok and all(code == 0 for code in result["exit_codes"].values())
-    if args.json:
-        print(json.dumps(result, indent=1))
-    else:
-        print(
-            f"{result['controller']} {result['mode']}: {result['steps']} steps, {result['steps_per_s']:.0f} steps/s, "
-            f"late commands {result['late_commands']}, run dir {result['run_dir']}"
-        )
-        if result["rms"] is not None:
-            from railmpc_core.report import format_table, rms_span
+    with StopSignals() as signals:
+        try:
+            result = run_up(args, signals)
+        except (ConfigError, FileNotFoundError) as exc:
+            print(f"railmpc up: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        except RecorderFailed as exc:  # e.g. an unwritable --record directory
+            print(f"railmpc up: error: --record {args.record}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+    print_result(args, result)
+    failures = run_failures(result)
+    for reason in failures:
+        print(f"railmpc up: {reason}", file=sys.stderr)
+    if failures:
+        print(f"railmpc up: the run failed; logs in {result['run_dir']}", file=sys.stderr)
+    return signals.exit_status or (EXIT_FAILED if failures else EXIT_OK)
 
-            print(rms_span(result["skip_s"], result["steps"] * result["dt_s"]))
-            print(format_table([(result["rms"]["controller"], result["rms"])]))
-        if result["record"] is not None:
-            print(f"recorded {result['record']['messages']} messages to {result['record']['path']}")
-    if not ok:
-        print(
-            f"railmpc up: run incomplete (exit codes {result['exit_codes']}); logs in {result['run_dir']}",
-            file=sys.stderr,
-        )
-    return EXIT_OK if ok else EXIT_FAILED
+
+def run_failures(result: dict[str, Any]) -> list[str]:
+    """Why a run failed, one line each (empty for a complete run)."""
+    failures = list(result["failures"])
+    if result["steps_expected"] != result["steps"]:
+        failures.append(f"run incomplete: {result['steps']} of {result['steps_expected']} steps")
+    failures += [f"{n} exited with status {c}" for n, c in result["exit_codes"].items() if c and n not in str(failures)]
+    return failures
+
+
+def print_result(args: argparse.Namespace, result: dict[str, Any]) -> None:
+    """The summary on stdout: one JSON object (non-finite numbers as null) or the human lines and table."""
+    if args.json:
+        print(json_text(result, indent=1))
+        return
+    print(
+        f"{result['controller']} {result['mode']}: {result['steps']} steps, {result['steps_per_s']:.0f} steps/s, "
+        f"late commands {result['late_commands']}, run dir {result['run_dir']}"
+    )
+    if result["rms"] is not None:
+        from railmpc_core.report import format_table, rms_span
+
+        print(rms_span(result["skip_s"], result["steps"] * result["dt_s"]))
+        print(format_table([(result["rms"]["controller"], result["rms"])]))
+    record = result["record"]
+    if record is not None and not record.get("error"):
+        print(f"recorded {record['messages']} messages to {record['path']}")
+    elif record is not None:
+        repaired = f" (its readable part: {record['repaired']})" if record.get("repaired") else ""
+        print(f"recording failed: {record['path']}{repaired}")
 
 
 def register(subparsers: Any) -> None:

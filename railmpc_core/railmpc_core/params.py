@@ -87,6 +87,24 @@ class VehicleParams:
 
 _NAMES = tuple(f.name for f in fields(VehicleParams))
 
+# What the model is valid for and its numerics handle: (lowest, highest) value, SI units. Wide around a
+# rail vehicle (docs/vehicle.md, "Parameters"); beyond them the model's sums overflow (a mass of 1e308) or
+# its delay line does not fit in memory (lv 1e6 m, dt 1e-9 s: 2 lv / (V dt) samples).
+RANGES: dict[str, tuple[float, float]] = {
+    "body_mass": (1e2, 1e7),  # kg
+    "body_pitch_inertia": (1e2, 1e10),  # kg m^2
+    "bogie_mass": (1e1, 1e6),  # kg
+    "half_bogie_spacing": (0.1, 100.0),  # m
+    "airspring_bag_stiffness": (1e2, 1e10),  # N/m
+    "airspring_reservoir_stiffness": (1e2, 1e10),  # N/m
+    "airspring_orifice_damping": (1.0, 1e9),  # N s/m
+    "primary_stiffness": (1e2, 1e11),  # N/m
+    "primary_damping": (1.0, 1e9),  # N s/m
+    "speed": (0.1, 200.0),  # m/s
+    "track_roughness": (1e-15, 1e-2),  # m
+    "sample_time": (1e-5, 0.1),  # s
+}
+
 
 def _check_value(key: str, value: Any, source: str) -> float:
     if key not in _NAMES:
@@ -102,6 +120,9 @@ def _check_value(key: str, value: Any, source: str) -> float:
         raise ConfigError(f"{source}: parameter '{key}' = {value!r} is not finite")
     if number <= 0.0:
         raise ConfigError(f"{source}: parameter '{key}' = {value!r} must be positive")
+    low, high = RANGES[key]
+    if not low <= number <= high:
+        raise ConfigError(f"{source}: parameter '{key}' = {value!r} is outside [{low:g}, {high:g}] (SI units)")
     return number
 
 
@@ -129,9 +150,11 @@ def load_params(path: str | Path | None = None) -> VehicleParams:
     else:
         source = str(path)
         try:
-            text = Path(path).read_text()
+            text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(f"{source}: cannot read parameter file ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{source}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

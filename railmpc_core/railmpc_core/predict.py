@@ -27,9 +27,16 @@ from railmpc_core.report import RmsResult
 from railmpc_core.track import white_noise_intensity
 from railmpc_core.vehicle import discrete_model
 
+MAX_DELAY_SAMPLES = 2000  # the augmented Lyapunov equation is (10 + N)^2 numbers and O((10 + N)^3) work
+
 
 def predict_rms(controller: LinearController, p: VehicleParams) -> RmsResult:
     """Stationary RMS of the vehicle under `controller` on the random track of `p`."""
+    if p.delay_samples > MAX_DELAY_SAMPLES:
+        raise ConfigError(
+            f"speed {p.speed:g} m/s: the wheel delay 2 lv / V = {p.delay:g} s is {p.delay_samples} samples, more "
+            f"than the {MAX_DELAY_SAMPLES} the prediction handles (a faster speed or a longer sample time)"
+        )
     loop = close_loop(discrete_model(p), controller)
     if loop.spectral_radius >= 1.0:
         raise ConfigError(

@@ -116,17 +116,22 @@ def cosine_feature_track(
     return profile_track(p, duration, z, f"cosine {kind} {1e3 * depth:g} mm over {wavelength:g} m")
 
 
+PROFILE_LIMIT = 1e6  # m: the largest distance or height a track CSV may give (the model's sums stay finite)
+
+
 def read_profile_csv(path: str | Path) -> tuple[Vector, Vector]:
     """Read a measured track: CSV rows `distance_m, vertical_position_m`, a header line allowed.
 
-    Distances must be finite and strictly increasing; positions finite.
+    UTF-8 text; distances strictly increasing; every value finite and within +-PROFILE_LIMIT m.
     """
     source = str(path)
     try:
-        with open(path, newline="") as handle:
+        with open(path, newline="", encoding="utf-8") as handle:
             rows = list(csv.reader(handle))
     except OSError as exc:
         raise ConfigError(f"{source}: cannot read track CSV ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{source}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     distance: list[float] = []
     position: list[float] = []
     for line_no, row in enumerate(rows, start=1):
@@ -143,6 +148,8 @@ def read_profile_csv(path: str | Path) -> tuple[Vector, Vector]:
             ) from None
         if len(cells) < 2 or not (math.isfinite(s) and math.isfinite(z)):
             raise ConfigError(f"{source}:{line_no}: expected two finite numbers, got {row}")
+        if max(abs(s), abs(z)) > PROFILE_LIMIT:
+            raise ConfigError(f"{source}:{line_no}: {row} is beyond +-{PROFILE_LIMIT:g} m")
         if distance and s <= distance[-1]:
             raise ConfigError(
                 f"{source}:{line_no}: distance {s!r} m is not greater than the previous {distance[-1]!r} m"

@@ -3,6 +3,7 @@
     rec = start_recorder("runs/", env=env, run_config={"controller": "passive", "seed": 1})
     rec.wait_matched(["/railmpc/track", "/railmpc/vehicle"], timeout=10)   # optional, after starting nodes
     ...  # run the graph
+    rec.trouble()                # None while it records; else why not (exited, stalled)
     result = rec.stop()          # SIGINT, drain, finish the file
     result.path, result.counts   # Path of the .mcap, {topic: messages written}
 
@@ -24,6 +25,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+STALL_AFTER = 3.0  # s without a line from the recorder (it sends "alive" every 0.5 s): stalled
 
 
 class RecorderFailed(RuntimeError):
@@ -56,12 +59,14 @@ class RecorderProcess:
     _stderr: list[str] = field(default_factory=list)
     _finished: dict[str, Any] | None = None
     _reader: threading.Thread | None = None
+    last_heard: float = field(default_factory=time.monotonic)  # monotonic s of the newest event
 
     def _next_event(self, timeout: float) -> dict[str, Any] | None:
         try:
             event = self._events.get(timeout=max(timeout, 0.0))
         except queue.Empty:
             return None
+        self.last_heard = time.monotonic()
         if event.get("event") == "matched":
             self._matched[event["topic"]] = int(event["publishers"])
         elif event.get("event") == "finished":
@@ -83,9 +88,28 @@ class RecorderProcess:
     def running(self) -> bool:
         return self.process.poll() is None
 
+    def trouble(self, stall_after: float = STALL_AFTER) -> str | None:
+        """Why the recorder is not recording (one line), or None while it is: it exited (its own error when it
+        gave one: a full disk, a failed write), or it has sent nothing for `stall_after` s (stopped or hung)."""
+        while self._next_event(0.0) is not None:
+            pass
+        code = self.process.poll()
+        if code is not None:
+            while self._next_event(0.2) is not None:  # its last lines, the finished event with the error
+                pass
+            error = (self._finished or {}).get("error")
+            how = f"killed by {signal.Signals(-code).name}" if code < 0 else f"exit status {code}"
+            return f"recorder exited mid-run ({how}): {error or ' '.join(self._stderr[-3:]) or 'no message'}"
+        silent = time.monotonic() - self.last_heard
+        if silent > stall_after:
+            return f"recorder (pid {self.process.pid}) stalled: nothing from it for {silent:.1f} s"
+        return None
+
     def stop(self, timeout: float = 15.0) -> RecordingResult:
-        """Ask the recorder to finish (SIGINT), wait for it, and return what it wrote."""
+        """Ask the recorder to finish (SIGCONT in case it was stopped, then SIGINT), wait for it, and return
+        what it wrote."""
         if self.process.poll() is None:
+            self.process.send_signal(signal.SIGCONT)
             self.process.send_signal(signal.SIGINT)
         try:
             self.process.wait(timeout=timeout)
@@ -104,10 +128,10 @@ class RecorderProcess:
             ):
                 break
         if self._finished is None:
-            raise RecorderFailed(
-                f"recorder exited with status {self.process.returncode} without finishing {self.path}: "
-                + " ".join(self._stderr[-5:])
-            )
+            code = self.process.returncode
+            how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with status {code}"
+            detail = " ".join(self._stderr[-5:]) or "no message"
+            raise RecorderFailed(f"recorder {how} without finishing {self.path}: {detail}")
         return RecordingResult(
             path=Path(self._finished["path"]),
             messages=int(self._finished["messages"]),
@@ -140,6 +164,7 @@ def start_recorder(
     python: str = sys.executable,
     executable: str | Path | None = None,
     ready_timeout: float = 15.0,
+    popen_options: Mapping[str, Any] | None = None,
 ) -> RecorderProcess:
     """Start a recorder writing to `output` (a directory, or a `.mcap` path) and wait until it is ready.
 
@@ -147,6 +172,7 @@ def start_recorder(
     `run_config`: stored as JSON in the file's `railmpc` metadata record (controller, parameters, seed...).
     `executable`: the built `record` (e.g. ros2_ws/install/recorder/lib/recorder/record, what `ros2 run`
     resolves); default: `python -m recorder.record_node` with `python`.
+    `popen_options`: more keyword arguments for subprocess.Popen (e.g. a process group of its own).
     Raises RecorderFailed with the recorder's own error (e.g. an unwritable directory) if it cannot start.
     """
     launcher = [str(executable)] if executable is not None else [python, "-m", "recorder.record_node"]
@@ -161,7 +187,12 @@ def start_recorder(
         cmd += ["--run-config", handle.name]
     cmd += list(extra_args)
     process = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(env) if env is not None else None
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(env) if env is not None else None,
+        **dict(popen_options or {}),
     )
     events: queue.Queue[dict[str, Any]] = queue.Queue()
     stderr: list[str] = []

@@ -15,7 +15,8 @@ A file that cannot be created is a clear error at start (exit 2); a write that f
 stops the recording with the error, keeping every complete chunk readable (exit 1).
 
 Standard output carries one JSON object per line for the process that started us (see `control`):
-{"event": "ready", "path": ...}, {"event": "matched", "topic": ..., "publishers": n} and at the end
+{"event": "ready", "path": ...}, {"event": "matched", "topic": ..., "publishers": n}, every HEARTBEAT_PERIOD
+{"event": "alive", "messages": n} (a recorder that stops sending these is stalled), and at the end
 {"event": "finished", "path": ..., "messages": n, "counts": {topic: n}, "error": null | "..."}.
 """
 
@@ -51,6 +52,7 @@ POLL_PERIOD = 0.1  # s: chunk age check and publisher matching
 DRAIN_PERIOD = 0.002  # s between two takes of the queued messages
 DRAIN_QUIET = 0.2  # s without messages that ends the drain after a stop request
 DRAIN_MAX = 2.0  # s: longest drain
+HEARTBEAT_PERIOD = 0.5  # s between two {"event": "alive"} lines: the starter tells a stalled recorder by their absence
 MIN_FREE_BYTES = 16 * 2**20  # a recording does not start on a (nearly) full file system
 
 
@@ -156,6 +158,7 @@ class Recorder:
         self.error: str | None = None
         self._channels: dict[str, int] = {}
         self._matched: dict[str, int] = {}
+        self._next_heartbeat = 0.0
         self._subscriptions: list[Any] = []
         self._stores: list[Any] = []
         for spec in self.topics:
@@ -232,6 +235,9 @@ class Recorder:
             if count != self._matched.get(spec.name, 0):
                 self._matched[spec.name] = count
                 emit_event("matched", topic=spec.name, publishers=count)
+        if time.monotonic() >= self._next_heartbeat:
+            self._next_heartbeat = time.monotonic() + HEARTBEAT_PERIOD
+            emit_event("alive", messages=self.writer.message_count)
 
     def finish(self) -> None:
         """Channels for topics that never published, then the file's end (summary, footer)."""

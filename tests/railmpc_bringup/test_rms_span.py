@@ -70,8 +70,8 @@ def test_the_table_of_up_says_what_it_skipped(
                                         ("acc_pctg", "defl_mm", "force_kN")}}  # fmt: skip
     result = {"controller": "skyhook", "mode": "lockstep", "steps": 2000, "steps_expected": 2000, "steps_per_s": 1e3,
               "late_commands": 0, "rms": rms, "skip_s": 0.5, "dt_s": DT, "exit_codes": {"sim": 0},
-              "run_dir": "/tmp/run", "record": None}  # fmt: skip
-    monkeypatch.setattr(up, "run_up", lambda args: result)
+              "run_dir": "/tmp/run", "record": None, "failures": []}  # fmt: skip
+    monkeypatch.setattr(up, "run_up", lambda args, signals: result)
     parser = argparse.ArgumentParser()
     up.add_arguments(parser)
     assert up.cmd_up(parser.parse_args(["--skip", "0.5"])) == 0

@@ -21,7 +21,7 @@ from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
 from railmpc_core.controllers.mpc import add_mpc_options, mpc_config_from_args
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
-from railmpc_core.errors import EXIT_USAGE, ConfigError
+from railmpc_core.errors import EXIT_FAILED, EXIT_USAGE, ConfigError
 from railmpc_core.params import VehicleParams, load_params
 
 ROS_HINT = "`make setup` in the railmpc tree installs it into .venv and builds ros2_ws"
@@ -73,6 +73,30 @@ def finite_float(text: str) -> float:
     return value
 
 
+SEED_MAX = 2**31 - 1  # the track node's `seed` range, so every command takes the seeds the graph takes
+
+
+def seed(text: str) -> int:
+    """argparse type: a random track seed, a whole number in [0, SEED_MAX] (numpy PCG64 takes no negative)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
+    if not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"'{text}' is outside [0, {SEED_MAX}]")
+    return value
+
+
+def controller_list(text: str) -> list[str]:
+    """argparse type: a comma-separated list of controller names, at least one, each known."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in CONTROLLER_NAMES]
+    if not names or unknown:
+        what = f"unknown {', '.join(map(repr, unknown))}" if unknown else "no controller named"
+        raise argparse.ArgumentTypeError(f"'{text}': {what} (expected some of: {', '.join(CONTROLLER_NAMES)})")
+    return names
+
+
 def add_vehicle_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", metavar="FILE", help="vehicle parameter YAML (default: the shipped set)")
     parser.add_argument("--speed", type=finite_float, metavar="V", help="vehicle speed in m/s (default: from params)")
@@ -112,19 +136,57 @@ def controller_from_args(name: str, args: argparse.Namespace, p: VehicleParams) 
     return make_controller(name, p, options)
 
 
+class NonFiniteResult(ArithmeticError):
+    """A result holds NaN or an infinity (the input overflowed the numerics): refused, never printed."""
+
+
+def non_finite(data: Any, where: str = "") -> list[str]:
+    """The JSON paths (`rms.acc_pctg.leading`) of every NaN or infinite float in nested dicts and lists."""
+    if isinstance(data, float):
+        return [] if math.isfinite(data) else [f"{where or 'value'} = {data}"]
+    if isinstance(data, dict):
+        return [p for k, v in data.items() for p in non_finite(v, f"{where}.{k}" if where else str(k))]
+    if isinstance(data, list | tuple):
+        return [p for i, v in enumerate(data) for p in non_finite(v, f"{where}[{i}]")]
+    return []
+
+
+def json_text(data: Any, *, strict: bool = True, **kwargs: Any) -> str:
+    """`data` as JSON, never with NaN or Infinity (which JSON does not have): NonFiniteResult naming the
+    first non-finite entry when `strict`, else those entries written as null."""
+    bad = non_finite(data)
+    if bad and strict:
+        raise NonFiniteResult(f"the result is not finite ({bad[0]}{' and more' if len(bad) > 1 else ''})")
+    return json.dumps(_nulled(data) if bad else data, allow_nan=False, **kwargs)
+
+
+def _nulled(data: Any) -> Any:
+    if isinstance(data, float) and not math.isfinite(data):
+        return None
+    if isinstance(data, dict):
+        return {k: _nulled(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [_nulled(v) for v in data]
+    return data
+
+
 def emit(args: argparse.Namespace, data: dict[str, Any], table: str) -> None:
-    """Print `data` as JSON (with --json) or the human `table`."""
-    print(json.dumps(data) if getattr(args, "json", False) else table)
+    """Print `data` as JSON (with --json) or the human `table`; NonFiniteResult instead of a non-finite result."""
+    text = json_text(data)  # checks the table's numbers too: it is made from `data`
+    print(text if getattr(args, "json", False) else table)
 
 
-def fail(message: str) -> int:
+def fail(message: str, status: int = EXIT_USAGE) -> int:
     sys.stderr.write(f"railmpc: error: {message}\n")
-    return EXIT_USAGE
+    return status
 
 
 def run_guarded(func: Any, args: argparse.Namespace) -> int:
-    """Run a subcommand; a ConfigError becomes one line on stderr and exit status EXIT_USAGE."""
+    """Run a subcommand; a ConfigError becomes one line on stderr and exit status EXIT_USAGE, a non-finite
+    result one line and EXIT_FAILED."""
     try:
         return int(func(args))
     except ConfigError as exc:
         return fail(str(exc))
+    except NonFiniteResult as exc:
+        return fail(f"{exc}: the input overflows the model's numerics", EXIT_FAILED)

@@ -7,7 +7,7 @@ import argparse
 import time
 from typing import Any
 
-from railmpc_core.cli.common import add_vehicle_options, emit, finite_float, vehicle_params
+from railmpc_core.cli.common import add_vehicle_options, emit, finite_float, seed, vehicle_params
 from railmpc_core.cli.rms_commands import check_run_span
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import ControllerOptions, make_controller
@@ -66,7 +66,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
 def register(subparsers: Any) -> None:
     s = subparsers.add_parser("paper", help="the paper's Table 2 MPC rows beside passive and skyhook")
     s.add_argument("--duration", type=finite_float, default=60.0, metavar="S", help="seconds (default: %(default)g)")
-    s.add_argument("--seed", type=int, default=1, metavar="N", help="track random seed (default: %(default)s)")
+    s.add_argument("--seed", type=seed, default=1, metavar="N", help="track random seed (default: %(default)s)")
     s.add_argument("--skip", type=finite_float, default=DEFAULT_SKIP, metavar="S",
                    help="initial transient left out of the RMS, s (default: %(default)g)")
     s.add_argument("--gamma2", type=finite_float, default=1000.0, metavar="G2", help="(default: %(default)g)")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from typing import Any
@@ -11,8 +12,10 @@ from railmpc_core.cli.common import (
     add_controller_options,
     add_vehicle_options,
     controller_from_args,
+    controller_list,
     emit,
     finite_float,
+    seed,
     vehicle_params,
 )
 from railmpc_core.errors import ConfigError
@@ -66,8 +69,19 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     return run.rms(args.skip), info
 
 
+BYTES_PER_SAMPLE = 400  # a run's arrays per sample: track, states, measurements, forces (float64), rounded up
+
+
 def check_run_span(duration: float, skip: float, dt: float) -> None:
-    """--duration and --skip leave enough samples for the batch-means confidence intervals."""
+    """--duration and --skip leave enough samples for the batch-means confidence intervals, and the run's
+    arrays (BYTES_PER_SAMPLE per sample) fit in half of this machine's memory."""
+    need = duration / dt * BYTES_PER_SAMPLE
+    memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    if need > memory / 2:
+        raise ConfigError(
+            f"--duration {duration:g} s: {duration / dt:.3g} samples need about {need / 2**30:.3g} GiB, more than "
+            f"half of this machine's {memory / 2**30:.3g} GiB"
+        )
     if skip < 0:
         raise ConfigError(f"--skip {skip:g} s must not be negative")
     if not duration > 2 * skip:
@@ -94,7 +108,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    names = args.controllers
     rows: list[tuple[str, dict[str, Any]]] = []
     out: dict[str, Any] = {"duration_s": args.duration, "seed": args.seed, "skip_s": args.skip, "runs": []}
     for name in names:
@@ -111,7 +125,7 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--duration", type=finite_float, default=60.0, metavar="S", help="seconds (default: %(default)g)"
     )
-    parser.add_argument("--seed", type=int, default=1, metavar="N", help="track random seed (default: %(default)s)")
+    parser.add_argument("--seed", type=seed, default=1, metavar="N", help="track random seed (default: %(default)s)")
     parser.add_argument(
         "--track",
         default="random",
@@ -147,7 +161,12 @@ def register(subparsers: Any) -> None:
     s.set_defaults(func=cmd_simulate)
 
     d = subparsers.add_parser("compare", help="controllers side by side, predicted and simulated (no ROS)")
-    d.add_argument("--controllers", default="passive,skyhook", help="comma-separated list (default: %(default)s)")
+    d.add_argument(
+        "--controllers",
+        type=controller_list,
+        default="passive,skyhook",
+        help="comma-separated list (default: %(default)s)",
+    )
     add_controller_options(d, default=None)
     add_vehicle_options(d)
     add_run_options(d)

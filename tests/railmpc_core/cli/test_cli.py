@@ -69,6 +69,6 @@ def test_errors_are_one_line_on_stderr_with_status_2(args, message):
 
 def test_bad_params_file_via_cli(tmp_path):
     bad = tmp_path / "v.yaml"
-    bad.write_text("body_mass: 1\n")
+    bad.write_text("body_mass: 38000\n")
     proc = run("predict", "--params", str(bad), check=False)
     assert proc.returncode == 2 and f"{bad}: missing parameter(s)" in proc.stderr
