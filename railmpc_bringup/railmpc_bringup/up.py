@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 from railmpc_core.cli.common import ArgumentParser, finite_float, json_text, seed
-from railmpc_core.cli.rms_commands import check_run_span
+from railmpc_core.cli.rms_commands import check_run_memory, check_run_span
 from railmpc_core.controllers.factory import CONTROLLER_NAMES
 from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 from railmpc_core.graph import MODES
@@ -285,8 +285,13 @@ def plan_run(args: argparse.Namespace) -> RunPlan:
     if args.ros_params:
         check_params_file(ros_params, table)
     parse_overrides(args.param or [], table)
+    try:  # the range the sim declares for its duration
+        parse_overrides([f"sim:duration={args.duration!r}"], table)
+    except ConfigError as exc:
+        raise ConfigError(f"--duration {args.duration:g}: {str(exc).split(': ', 1)[-1]} (the sim's range)") from None
     domain_id = select_domain_id(args.domain_id, os.environ)
     dt = load_params(args.params).sample_time
+    check_run_memory(args.duration, dt)
     skip = select_skip(args.skip, args.duration, dt)
     exes = {node: executable(ws, pkg, node) for pkg, node in NODES}
     return RunPlan(ws, ros_params, domain_id, dt, skip, n_samples(args.duration, dt), exes)

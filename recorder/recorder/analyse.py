@@ -35,12 +35,14 @@ from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from railmpc_core.arrays import Vector
+from railmpc_core.cli.common import finite_float, json_text
 from railmpc_core.errors import EXIT_USAGE
 from railmpc_core.graph import NS_PER_S, to_ns
 from railmpc_core.measurement import N_MEASUREMENTS
 from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_of_run, rms_span
 
 ROLES = ("vehicle", "actuator", "suspension")
+ROLE_TYPE = "sensor_msgs/msg/JointState"  # what every role's topic carries (railmpc_msgs_py.contract)
 
 
 class LogError(ValueError):
@@ -211,6 +213,7 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
     overrides = overrides or {}
     roles = topic_roles(read_log(path, head_only=True), overrides)
     contents = read_log(path, topics=[roles[r] for r in ROLES if r in roles])
+    check_role_types(contents, roles)
     vehicle_topic, actuator_topic = roles["vehicle"], roles["actuator"]
     vehicle = decode_messages(contents, vehicle_topic)
     if not vehicle:
@@ -257,6 +260,7 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
         )
     stamps, forces = stamps[keep], forces[keep]
     measurements = np.vstack([by_stamp[int(s)] for s in stamps])
+    check_finite(contents.path, stamps, measurements, forces)
     config = contents.metadata.get("railmpc", {})
     label = config.get("controller") or Path(path).stem
     return RunSeries(
@@ -271,6 +275,26 @@ def load_run(path: str | Path, overrides: dict[str, str | None] | None = None) -
         run_config=config,
         filled_forces=filled,
     )
+
+
+def check_role_types(contents: LogContents, roles: dict[str, str]) -> None:
+    """Every role's topic in the log carries ROLE_TYPE; LogError naming the option, the topic and its type."""
+    channels = contents.topic_channels()
+    for role, topic in roles.items():
+        channel = channels.get(topic)
+        schema = contents.schemas.get(channel.schema_id) if channel is not None else None
+        if role in ROLES and schema is not None and schema.name != ROLE_TYPE:
+            raise LogError(
+                f"{contents.path}: the {role} topic {topic} (--{role}-topic) carries {schema.name}, not {ROLE_TYPE}"
+            )
+
+
+def check_finite(path: Path, stamps: Vector, measurements: Vector, forces: Vector) -> None:
+    """LogError when a recorded m[k] or u[k] holds NaN or an infinity (no railmpc node publishes one)."""
+    bad = ~(np.isfinite(measurements).all(axis=1) & np.isfinite(forces).all(axis=1))
+    if bad.any():
+        first = float(stamps[np.argmax(bad)]) / NS_PER_S
+        raise LogError(f"{path}: {int(bad.sum())} samples hold NaN or Inf values (the first stamped {first:g} s)")
 
 
 def skip_samples(run: RunSeries, skip: float) -> int:
@@ -312,7 +336,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--plot", metavar="DIR", help="write PNG figures (time series, acceleration PSD) to DIR")
     parser.add_argument(
-        "--skip", type=float, default=DEFAULT_SKIP, metavar="S", help="initial transient left out, s (default 5)"
+        "--skip", type=finite_float, default=DEFAULT_SKIP, metavar="S", help="initial transient left out, s (default 5)"
     )
     parser.add_argument("--vehicle-topic", help="topic of the measurement m[k] (default: from the file)")
     parser.add_argument("--actuator-topic", help="topic of the force commands u[k] (default: from the file)")
@@ -348,7 +372,7 @@ def run_command(args: argparse.Namespace) -> int:
             sys.stderr.write(f"railmpc analyse: error: --plot {args.plot!r}: {exc.strerror or exc}\n")
             return EXIT_USAGE
     if args.json:
-        print(json.dumps({"runs": [data for _, data in rows], "figures": figures}))
+        print(json_text({"runs": [data for _, data in rows], "figures": figures}, strict=False))
     else:
         ends = {float(run.time[-1] + run.dt) for run in runs}  # where each run's RMS ends
         print(rms_span(args.skip, ends.pop() if len(ends) == 1 else None))

@@ -6,7 +6,11 @@ durability its publishers offered when it was recorded (the channel's `offered_q
 - default / `--rate R`: original timing, the log times' spacing divided by R (R = 2 plays twice as fast);
 - `--lockstep`: step by step for a lock-step graph: a message stamped t_k is published once the newest
   `/railmpc/step` (the sim's handshake, railmpc_msgs_py.contract) is at least t_k - LOOKAHEAD samples,
-  the track node's own rule; default topic in this mode is the track topic only.
+  the track node's own rule; default topic in this mode is the track topic only. The replay ends when
+  the sim it feeds has finished (its step publisher is gone: exit 0, the rest unpublished) and fails in
+  one line (exit 1) when no step message comes for `--step-timeout` s (no sim answering).
+
+Only channels of `cdr` messages with `ros2msg` schemas (what ROS 2 publishes) are replayed.
 
 For a node that wants the recorded input itself (e.g. a track source `replay:RUN.mcap`), use
 `recorded_track(path)`: the stamps and wheel-rail velocities w[k] of the log's track topic, no ROS graph needed.
@@ -26,13 +30,20 @@ from typing import Any
 
 import numpy as np
 import yaml
-from railmpc_core.errors import EXIT_USAGE
+from railmpc_core.errors import EXIT_FAILED, EXIT_USAGE
 from railmpc_core.graph import NS_PER_S, to_ns
 
 from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
+from recorder.mcap_writer import MESSAGE_ENCODING, SCHEMA_ENCODING
 from recorder.topics import TopicSpec
 
 REPLAY_DEPTH = 1000  # publisher history: a slow subscriber of a reliable topic must not lose the replay
+RATE_RANGE = (1e-3, 1e3)  # --rate: beyond these a log's time spacing over R overflows or means nothing
+STEP_TIMEOUT = 10.0  # s: --lockstep gives up when no step message has come for this long
+
+
+class NoSim(RuntimeError):
+    """--lockstep: no sim answers on the step topic."""
 
 
 def offered_reliability(metadata: dict[str, str]) -> tuple[str, str]:
@@ -66,6 +77,11 @@ def replay_plan(contents: LogContents, topics: Sequence[str] | None) -> tuple[li
         schema = contents.schemas.get(ch.schema_id)
         if schema is None:
             raise LogError(f"{contents.path}: topic {name} has no schema")
+        if ch.message_encoding != MESSAGE_ENCODING or schema.encoding != SCHEMA_ENCODING:
+            raise LogError(
+                f"{contents.path}: topic {name} holds {ch.message_encoding!r} messages with a {schema.encoding!r} "
+                f"schema; only {MESSAGE_ENCODING!r} with {SCHEMA_ENCODING!r} (what ROS 2 publishes) can be replayed"
+            )
         try:
             plan.append(TopicSpec(name, schema.name, *offered_reliability(ch.metadata)))
         except ValueError as exc:  # a channel no ROS 2 publisher could have: not replayable
@@ -114,10 +130,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("run", metavar="RUN.mcap", help="recorded run")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="topics to publish (default: all)")
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--rate", type=float, default=1.0, metavar="R", help="speed factor (default 1 = original)")
+    mode.add_argument(
+        "--rate", type=float, default=1.0, metavar="R", help="speed factor, 0.001-1000 (default 1 = original)"
+    )
     mode.add_argument("--lockstep", action="store_true", help="publish sample k when the sim asks for step k")
     parser.add_argument("--step-topic", default=None, help="lock-step handshake topic (default: the contract's)")
     parser.add_argument("--lookahead", type=int, default=None, help="lock-step: samples ahead of the newest step")
+    parser.add_argument(
+        "--step-timeout",
+        type=float,
+        default=STEP_TIMEOUT,
+        metavar="S",
+        help="lock-step: fail when no step message comes for S s (default: %(default)g)",
+    )
     parser.add_argument(
         "--wait-subscribers", type=float, default=5.0, metavar="S", help="wait up to S s for subscribers first"
     )
@@ -125,16 +150,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_command(args: argparse.Namespace) -> int:
-    if not (args.rate > 0 and np.isfinite(args.rate)):
-        sys.stderr.write(f"railmpc replay: error: --rate {args.rate} must be a positive number\n")
+    low, high = RATE_RANGE
+    if not low <= args.rate <= high:
+        sys.stderr.write(f"railmpc replay: error: --rate {args.rate} is outside [{low:g}, {high:g}]\n")
+        return EXIT_USAGE
+    if not 0 < args.step_timeout < float("inf"):
+        sys.stderr.write(f"railmpc replay: error: --step-timeout {args.step_timeout} must be a positive number\n")
         return EXIT_USAGE
     try:
+        from rclpy.exceptions import InvalidTopicNameException
+        from rclpy.validate_topic_name import validate_topic_name
+
         from railmpc_msgs_py import contract as c
     except ImportError as exc:  # the contract needs rclpy, and so does publishing
         sys.stderr.write(f"railmpc replay: error: needs ROS 2 and railmpc_msgs_py (the topic contract): {exc}\n")
         return EXIT_USAGE
     track_topic = c.TRACK_TOPIC
     step_topic = args.step_topic or c.STEP_TOPIC
+    try:
+        validate_topic_name(step_topic)
+    except InvalidTopicNameException as exc:
+        reason = str(exc).splitlines()[0]
+        sys.stderr.write(f"railmpc replay: error: --step-topic {step_topic!r}: not a ROS topic name ({reason})\n")
+        return EXIT_USAGE
     lookahead = c.LOOKAHEAD if args.lookahead is None else args.lookahead
     if lookahead < 0:
         sys.stderr.write(f"railmpc replay: error: --lookahead {lookahead} must be >= 0\n")
@@ -171,6 +209,7 @@ def publish(
     publishers: dict[int, Any] = {}
     channels = contents.topic_channels()
     counts = {t.name: 0 for t in plan}
+    status = 0
     try:
         for t in plan:
             qos = qos_profile(t, REPLAY_DEPTH)
@@ -180,10 +219,17 @@ def publish(
             time.sleep(0.05)
         time.sleep(0.2 if args.wait_subscribers > 0 else 0.0)  # DDS matching settles after discovery
         if args.lockstep:
-            _publish_lockstep(node, publishers, messages, stamps, counts, contents, step_topic, lookahead)
+            note = _publish_lockstep(
+                node, publishers, messages, stamps, counts, contents, step_topic, lookahead, args.step_timeout
+            )
+            if note:
+                sys.stderr.write(f"railmpc replay: {note}\n")
         else:
             _publish_timed(publishers, messages, counts, contents, args.rate)
         time.sleep(0.3)  # reliable topics: let the last samples be acknowledged
+    except NoSim as exc:
+        sys.stderr.write(f"railmpc replay: error: {exc}\n")
+        status = EXIT_FAILED
     except KeyboardInterrupt:
         pass
     finally:
@@ -196,7 +242,7 @@ def publish(
         sys.stdout.flush()
         node.destroy_node()
         rclpy.try_shutdown()  # type: ignore[attr-defined]
-    return 0
+    return status
 
 
 def _publish_timed(
@@ -224,23 +270,30 @@ def _publish_lockstep(
     contents: LogContents,
     step_topic: str,
     lookahead: int,
-) -> None:
+    step_timeout: float,
+) -> str | None:
+    """Publish sample k once the sim asked for step k - lookahead; a note when the sim finished before the log
+    did (the rest is not published), NoSim when no step message comes for `step_timeout` s."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Header
 
     order = sorted(range(len(messages)), key=lambda i: (stamps[i], messages[i].log_time))
     if not order:
-        return
+        return None
     all_stamps = sorted(set(stamps.values()))
     dt_ns = int(np.min(np.diff(all_stamps))) if len(all_stamps) > 1 else 1
     newest: list[int] = [-1]
 
+    heard = [time.monotonic()]  # when the newest step message (or, before the first, the replay's start) came
+
     def on_step(msg: Header) -> None:
         newest[0] = max(newest[0], to_ns(msg.stamp.sec, msg.stamp.nanosec))
+        heard[0] = time.monotonic()
 
     node.create_subscription(Header, step_topic, on_step, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     # Before the first step arrives, publish the first LOOKAHEAD+1 samples (the track node's rule).
     horizon = all_stamps[0] + lookahead * dt_ns
+    sim_seen = False
     i = 0
     while i < len(order):
         while i < len(order) and stamps[order[i]] <= max(horizon, newest[0] + lookahead * dt_ns):
@@ -252,6 +305,14 @@ def _publish_lockstep(
             import rclpy
 
             rclpy.spin_once(node, timeout_sec=0.05)
+            sims = node.count_publishers(step_topic)
+            sim_seen = sim_seen or sims > 0
+            if sim_seen and sims == 0:
+                return f"the sim finished at t = {newest[0] / NS_PER_S:g} s; {len(order) - i} messages left unpublished"
+            if time.monotonic() - heard[0] > step_timeout:
+                what = "no sim is answering" if not sim_seen else "the sim stopped stepping"
+                raise NoSim(f"--lockstep: no step message on {step_topic} for {step_timeout:g} s: {what}")
+    return None
 
 
 def main(argv: Sequence[str] | None = None) -> int:

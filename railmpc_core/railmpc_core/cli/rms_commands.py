@@ -72,9 +72,8 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
 BYTES_PER_SAMPLE = 400  # a run's arrays per sample: track, states, measurements, forces (float64), rounded up
 
 
-def check_run_span(duration: float, skip: float, dt: float) -> None:
-    """--duration and --skip leave enough samples for the batch-means confidence intervals, and the run's
-    arrays (BYTES_PER_SAMPLE per sample) fit in half of this machine's memory."""
+def check_run_memory(duration: float, dt: float) -> None:
+    """The run's arrays (BYTES_PER_SAMPLE per sample of dt s) fit in half of this machine's memory."""
     need = duration / dt * BYTES_PER_SAMPLE
     memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     if need > memory / 2:
@@ -82,6 +81,12 @@ def check_run_span(duration: float, skip: float, dt: float) -> None:
             f"--duration {duration:g} s: {duration / dt:.3g} samples need about {need / 2**30:.3g} GiB, more than "
             f"half of this machine's {memory / 2**30:.3g} GiB"
         )
+
+
+def check_run_span(duration: float, skip: float, dt: float) -> None:
+    """--duration and --skip leave enough samples for the batch-means confidence intervals, and the run fits
+    in memory (`check_run_memory`)."""
+    check_run_memory(duration, dt)
     if skip < 0:
         raise ConfigError(f"--skip {skip:g} s must not be negative")
     if not duration > 2 * skip:
