@@ -40,8 +40,20 @@ def joint_state_cdr(stamp_ns: int, names: list[str], position=(), velocity=(), e
     return bytes(TYPESTORE.serialize_cdr(msg, JOINT_STATE))
 
 
-def write_run(path: Path, m: np.ndarray, u: np.ndarray, dt: float, controller: str = "synthetic", **kw) -> Path:
-    """A complete log of m[k] (n, 15) and u[k] (n, 2) sampled every dt s."""
+def diagnostics_cdr(stamp_ns: int) -> bytes:
+    t = TYPESTORE.types
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9), frame_id=""
+    )
+    msg = t["diagnostic_msgs/msg/DiagnosticArray"](header=header, status=[])
+    return bytes(TYPESTORE.serialize_cdr(msg, "diagnostic_msgs/msg/DiagnosticArray"))
+
+
+def write_run(
+    path: Path, m: np.ndarray, u: np.ndarray, dt: float, controller: str = "synthetic", diagnostics: bool = False, **kw
+) -> Path:
+    """A complete log of m[k] (n, 15) and u[k] (n, 2) sampled every dt s (and an empty /diagnostics each
+    second with `diagnostics`)."""
     dt_ns = int(round(dt * 1e9))
     config = {"controller": controller, "contract_topics": json.dumps(ROLES), "seed": "0"}
     with McapWriter(path, run_config=config, **kw) as w:
@@ -49,6 +61,7 @@ def write_run(path: Path, m: np.ndarray, u: np.ndarray, dt: float, controller: s
         ch_v = w.add_topic(ROLES["vehicle"], JOINT_STATE, qos)
         ch_a = w.add_topic(ROLES["actuator"], JOINT_STATE, qos)
         ch_s = w.add_topic(ROLES["suspension"], JOINT_STATE, qos)
+        ch_d = w.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", qos) if diagnostics else None
         names = [f"m{i}" for i in range(m.shape[1])]
         ends = ["leading_secondary", "trailing_secondary"]
         for k in range(m.shape[0]):
@@ -58,6 +71,8 @@ def write_run(path: Path, m: np.ndarray, u: np.ndarray, dt: float, controller: s
             w.write(ch_a, joint_state_cdr(stamp, ends, effort=u[k]), log + 2000, log + 1500, k + 1)
             previous = u[k - 1] if k else np.zeros(2)
             w.write(ch_s, joint_state_cdr(stamp, ends, position=m[k, 13:15], effort=previous), log + 1100, log, k + 1)
+            if ch_d is not None and k % round(1 / dt) == 0:
+                w.write(ch_d, diagnostics_cdr(stamp), log + 3000, log + 3000, k + 1)
     return path
 
 
