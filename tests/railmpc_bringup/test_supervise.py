@@ -131,13 +131,16 @@ def test_a_lock_left_by_a_killed_run_is_not_stale(tmp_path: Path, monkeypatch: p
     locks.release()
 
 
-def recording_run(tmp_path: Path, fault: str, duration: str = "12") -> tuple[int, dict[str, object], str]:
-    """An up run recorded into tmp_path/rec; `fault` (kill, stop) is done to the recorder 4 s into it."""
-    run_dir = tmp_path / "run"
-    proc = start("up", "--duration", duration, "--run-dir", str(run_dir), "--record", str(tmp_path / "rec"),
+def recording_run(
+    tmp_path: Path, fault: str, duration: str = "12", record: Path | None = None
+) -> tuple[int, dict[str, object], str]:
+    """An up run recorded into `record` (default tmp_path/rec); `fault` (kill, stop) is done to the recorder
+    once the graph steps."""
+    run_dir, record = tmp_path / "run", record or tmp_path / "rec"
+    proc = start("up", "--duration", duration, "--run-dir", str(run_dir), "--record", str(record),
                  "--json", "--skip", "0", domain=next_domain(), lock_dir=tmp_path)  # fmt: skip
     if fault:
-        wait_running(proc, 4, tmp_path / "rec")
+        wait_running(proc, 4, record)
         recorder = next(k for k in children(proc.pid) if "record" in Path(f"/proc/{k}/cmdline").read_text())
         os.kill(recorder, {"kill": signal.SIGKILL, "stop": signal.SIGSTOP}[fault])
     out, err = proc.communicate(timeout=240)
@@ -154,11 +157,11 @@ def test_a_recorder_that_dies_or_stalls_fails_the_run_which_still_reports(
     status, summary, err = recording_run(tmp_path, fault)
     assert status == 1 and reason in err and "Traceback" not in err, err
     assert summary["steps"] == summary["steps_expected"] == 12000 and summary["rms"] is not None
-    record = summary["record"]
-    assert isinstance(record, dict) and record["error"]
+    record, failures = summary["record"], summary["failures"]
+    assert isinstance(record, dict) and isinstance(failures, list) and any(reason in f for f in failures)
     if fault == "kill":  # the unfinished file is repaired beside it
-        assert record["repaired"] and read_log(str(record["repaired"])).complete
-    else:  # a stopped recorder is continued and finishes its file
+        assert record["error"] and record["repaired"] and read_log(str(record["repaired"])).complete
+    else:  # a stopped recorder is continued at the end and finishes its file
         assert read_log(str(record["path"])).complete
 
 
@@ -167,7 +170,7 @@ def test_a_full_disk_fails_the_run_with_the_reason(tmp_path: Path) -> None:
     small.mkdir()
     subprocess.run(["mount", "-t", "tmpfs", "-o", "size=17m", "tmpfs", str(small)], check=True)
     try:
-        status, summary, err = recording_run(small, "", duration="15")
+        status, summary, err = recording_run(tmp_path, "", duration="15", record=small)
     finally:
         subprocess.run(["umount", "-l", str(small)], check=True)
     assert status == 1 and "No space left on device" in err and "Traceback" not in err, err
