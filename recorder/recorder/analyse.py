@@ -289,7 +289,7 @@ def check_role_types(contents: LogContents, roles: dict[str, str]) -> None:
             )
 
 
-def check_finite(path: Path, stamps: Vector, measurements: Vector, forces: Vector) -> None:
+def check_finite(path: Path, stamps: np.ndarray, measurements: Vector, forces: Vector) -> None:
     """LogError when a recorded m[k] or u[k] holds NaN or an infinity (no railmpc node publishes one)."""
     bad = ~(np.isfinite(measurements).all(axis=1) & np.isfinite(forces).all(axis=1))
     if bad.any():

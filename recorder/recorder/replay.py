@@ -34,7 +34,8 @@ from railmpc_core.errors import EXIT_FAILED, EXIT_USAGE
 from railmpc_core.graph import NS_PER_S, to_ns
 
 from recorder.analyse import LogContents, LogError, decode_messages, read_log, stamp_ns
-from recorder.mcap_writer import MESSAGE_ENCODING, SCHEMA_ENCODING
+from recorder.mcap_writer import MESSAGE_ENCODING
+from recorder.msg_definitions import SCHEMA_ENCODING
 from recorder.topics import TopicSpec
 
 REPLAY_DEPTH = 1000  # publisher history: a slow subscriber of a reliable topic must not lose the replay

@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
-from railmpc_bringup import up
 from railmpc_bringup.supervise import RunLocks
 from recorder.analyse import read_log
 
+from railmpc_bringup import up
 from tests.railmpc_bringup.graph import VENV, next_domain, ros_env, wait_for
 
 RAILMPC = str(VENV / "bin" / "railmpc")
@@ -118,7 +118,7 @@ def test_a_lock_left_by_a_killed_run_is_not_stale(tmp_path: Path, monkeypatch: p
     monkeypatch.setenv("RAILMPC_LOCK_DIR", str(tmp_path))
     holder = subprocess.Popen(
         [str(VENV / "bin" / "python"), "-c",
-         "import sys, time; from railmpc_bringup.supervise import RunLocks; RunLocks().domain(7); print(1, flush=True); "
+         "import time; from railmpc_bringup.supervise import RunLocks; RunLocks().domain(7); print(1, flush=True); "
          "time.sleep(60)"], env={**os.environ, "RAILMPC_LOCK_DIR": str(tmp_path)}, stdout=subprocess.PIPE, text=True,
     )  # fmt: skip
     assert holder.stdout is not None and holder.stdout.readline().strip() == "1"

@@ -84,7 +84,9 @@ def test_replay_refuses_a_channel_that_is_not_cdr(tmp_path: Path, ros_env: dict[
         (["--lockstep", "--step-topic", "bad topic!!"], ["--step-topic 'bad topic!!': not a ROS topic name"]),
     ],
 )
-def test_replay_refuses_bad_options(tmp_path: Path, ros_env: dict[str, str], option: list[str], words: list[str]) -> None:
+def test_replay_refuses_bad_options(
+    tmp_path: Path, ros_env: dict[str, str], option: list[str], words: list[str]
+) -> None:
     path = write_track(tmp_path / "track.mcap", np.zeros((50, 2)), DT)
     one_line(railmpc("replay", str(path), *option, env=ros_env), 2, *words)
 
@@ -101,8 +103,9 @@ def test_lockstep_replay_ends_when_the_sim_it_feeds_has_finished(tmp_path: Path,
     """A stand-in sim publishes steps 0..9 on the contract's step topic, then its publisher goes away (the sim's
     process ended); the replay of a 500-sample log stops there with exit 0 instead of waiting for ever."""
     from builtin_interfaces.msg import Time
-    from railmpc_msgs_py import contract as c
     from std_msgs.msg import Header
+
+    from railmpc_msgs_py import contract as c
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "railmpc_bringup"))
     from graph import Probe, wait_for

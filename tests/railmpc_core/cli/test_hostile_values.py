@@ -87,4 +87,5 @@ def test_json_never_holds_nan_or_infinity() -> None:
     data = {"rms": {"acc_pctg": {"leading": math.nan, "centre": 1.0}}, "runs": [math.inf]}
     with pytest.raises(NonFiniteResult, match=r"rms\.acc_pctg\.leading = nan and more"):
         json_text(data)
-    assert json.loads(json_text(data, strict=False)) == {"rms": {"acc_pctg": {"leading": None, "centre": 1.0}}, "runs": [None]}
+    nulled = {"rms": {"acc_pctg": {"leading": None, "centre": 1.0}}, "runs": [None]}
+    assert json.loads(json_text(data, strict=False)) == nulled
