@@ -17,10 +17,11 @@ def test_realtime_mpc_with_binding_constraints(tmp_path: Path) -> None:
     c = out["diagnostics"]["controller"]
     paths = {k.removeprefix("path_"): v for k, v in c.items() if k.startswith("path_")}
     assert paths.get("certificate", 0) > 0, paths
-    assert paths.get("sdp_aged", 0) + paths.get("hinf", 0) > 0, f"the constraints never bound: {paths}"
+    assert paths.get("certified", 0) + paths.get("hinf", 0) > 0, f"the constraints never bound: {paths}"
     assert paths.get("zero", 0) == 0
     assert sum(paths.values()) == c["steps"]
     # No SDP runs inside the loop: by construction the loop's gains are the certificate (checked in the loop,
-    # microseconds), a background SDP result ("sdp_aged", from the child process) or F_inf ("hinf"). Wall-clock callback
+    # microseconds), a background SDP gain certified at x[k] ("certified") or F_inf ("hinf"). Wall-clock callback
     # times are not asserted here (an SDP now takes ~10 ms, within scheduling jitter; latency is bench/'s job).
     assert out["rms"]["force_kN"]["leading"] > 0.1
+    assert c["gain_age_max"] >= 0 and 0 < c["solve_ms_p50"] <= c["solve_ms_p99"]

@@ -13,8 +13,9 @@ class GainPath(StrEnum):
     SDP solved at x[k]), REST (x[k] = 0: the objective does not determine F; the rest gain), LAST_GAIN (the
     SDP failed, was infeasible or timed out at x[k]: the previous gain is kept).
 
-    Real-time MPC (the SDP in another process): CERTIFICATE, SDP_AGED (the newest SDP gain, solved for a
-    state `gain_age` samples old), HINF (F_inf applied although not certified at x[k]: no fresh SDP gain).
+    Real-time MPC (the SDP in another process): CERTIFICATE, CERTIFIED (an SDP gain solved for another
+    state, `gain_age` samples old, that passes the check of (17)-(20) at x[k]: railmpc_core.lmi.certified),
+    HINF (F_inf applied although not certified at x[k]: no gain is), ZERO (the same, zero force chosen).
 
     Any controller: LINEAR (a linear time-invariant controller: passive, skyhook), ZERO (the gain or its
     force was not finite: zero force).
@@ -24,7 +25,7 @@ class GainPath(StrEnum):
     SDP = "sdp"
     REST = "rest"
     LAST_GAIN = "last_gain"
-    SDP_AGED = "sdp_aged"
+    CERTIFIED = "certified"
     HINF = "hinf"
     LINEAR = "linear"
     ZERO = "zero"

@@ -11,7 +11,7 @@ simulate` and of the lock-step graph; in real time the SDP runs in another proce
 from __future__ import annotations
 
 import argparse
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import replace
 from typing import Any
 
@@ -21,7 +21,14 @@ from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.errors import ConfigError
-from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX, LmiConfig, LmiMpcSolver, LmiResult
+from railmpc_core.lmi.solver import (
+    SOLVE_TIMES_KEPT,
+    SUGGESTED_DEFL_MAX,
+    SUGGESTED_U_MAX,
+    LmiConfig,
+    LmiMpcSolver,
+    LmiResult,
+)
 from railmpc_core.measurement import N_MEASUREMENTS, STATE
 from railmpc_core.params import VehicleParams
 from railmpc_core.track import sample_variance
@@ -38,7 +45,8 @@ class MpcController:
         self.config = (config or MpcConfig()).validated(source)
         self.solver = LmiMpcSolver(discrete_model(p), self.config, w_variance=sample_variance(p), source=source)
         self.name = "mpc"
-        self.gain_age = 0  # the gain is always solved for the current state
+        self.gain_age = self.gain_age_max = 0  # the gain is always solved for the current state
+        self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)  # the newest SDP solve times
         self.last_result: LmiResult | None = None  # the LMI result of the last step
         self.path_counts: Counter[GainPath] = Counter()
         self.status_counts: Counter[str] = Counter()
@@ -53,6 +61,7 @@ class MpcController:
         self.last_result = None
         self.path_counts.clear()
         self.status_counts.clear()
+        self.solve_ms.clear()
 
     def gain(self, x: Vector) -> LmiResult:
         """Solve the LMI at state x (10,) without applying it."""
@@ -67,8 +76,14 @@ class MpcController:
         result = self.last_result = self.solver.solve(x)
         self.path_counts[result.path] += 1
         self.status_counts[result.status] += 1
+        if result.backend is not None:
+            self.solve_ms.append(result.solve_ms)
         u: Vector = result.F @ x
         return u
+
+    def solve_times_ms(self) -> list[float]:
+        """The newest SDP solve times (ms), bounded."""
+        return list(self.solve_ms)
 
     def linear_form(self) -> LinearController | None:
         """The unconstrained limit u = F_inf x (exactly this controller when no constraint is set)."""

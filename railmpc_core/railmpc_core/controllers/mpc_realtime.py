@@ -1,74 +1,116 @@
-"""The LMI-MPC for a 1 kHz loop: the certificate in the loop, the SDP in another process, a gain always ready.
+"""The LMI-MPC for a 1 kHz loop: every applied gain certified at x[k], the SDP in another process.
 
-At every sample, u[k] = F x[k] with the first valid F of:
+At every sample, u[k] = F x[k] with the first F of:
 
 1. CERTIFICATE: F_inf when the certificate holds at x[k] (the exact LMI optimum, microseconds);
-2. SDP_AGED: the newest SDP gain from the solver process (railmpc_core.lmi.background) while its state
-   is at most `max_gain_age` samples old;
-3. HINF: F_inf (the unconstrained optimum: stabilising, the constraints not certified at x[k]);
+2. CERTIFIED: of the SDP gains received from the solver process (railmpc_core.lmi.background) and the rest
+   gain, the one certified at x[k] -- feasible for (17)-(20) at x[k] with its own Q and alpha^2, scaled
+   (railmpc_core.lmi.certified) -- with the smallest guaranteed cost alpha^2(x[k]) = x'Px + gamma^2 wbar^2;
+   a gain is never applied at a state where that check fails;
+3. the fallback when nothing is certified at x[k]: HINF (F_inf x[k] clipped to +-u_max) or ZERO
+   (passive), `fallback` (docs/lmi.md, "Real-time use", measures both; HINF is the default);
 4. ZERO: zero force, if the gain or its force is not finite.
 
-Without constraints the certificate always holds and no solver process is started. `last_path` and
-`gain_age` say which gain the last step used, `path_counts` counts them; `close()` stops the process.
+Without constraints the certificate always holds and no solver process is started. `last_path`,
+`gain_age` (samples since the state the applied gain was solved for; 0 for the certificate and the rest
+gain, which belong to no sample) and `gain_age_max` describe the steps, `path_counts` counts them;
+`close()` stops the process.
 """
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
+from typing import Protocol
 
 import numpy as np
 
-from railmpc_core.arrays import Vector
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.controllers.mpc import MpcConfig
-from railmpc_core.lmi.background import BackgroundLmiSolver
+from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.background import BackgroundLmiSolver, DelayedLmiSolver
+from railmpc_core.lmi.certified import CertifiedGain, GainBank
 from railmpc_core.lmi.solver import LmiMpcSolver
 from railmpc_core.measurement import STATE
 from railmpc_core.params import VehicleParams
 from railmpc_core.track import sample_variance
 from railmpc_core.vehicle import N_INPUTS, discrete_model
 
-DEFAULT_MAX_GAIN_AGE = 250  # samples
+DEFAULT_MAX_GAIN_AGE = 250  # samples: SDP gains solved for older states leave the bank
+BANK_SIZE = 64  # certified gains held (the newest)
+FALLBACKS = (GainPath.HINF, GainPath.ZERO)
+DEFAULT_FALLBACK = GainPath.HINF
+
+
+class GainSource(Protocol):
+    """Where SDP gains come from: BackgroundLmiSolver (a process) or DelayedLmiSolver (inline, delayed)."""
+
+    solve_ms: deque[float]
+
+    def offer(self, k: int, x: Vector) -> None: ...
+    def received(self) -> list[CertifiedGain]: ...
+    def close(self) -> None: ...
 
 
 class RealtimeMpcController:
-    """See the module docstring."""
+    """See the module docstring. latency: None runs the SDPs in a child process; an int solves them inline,
+    each visible `latency` samples later (DelayedLmiSolver: deterministic, for offline studies and tests)."""
 
     name = "mpc"
 
     def __init__(self, p: VehicleParams, config: MpcConfig, max_gain_age: int = DEFAULT_MAX_GAIN_AGE,
-                 source: str = "mpc") -> None:
+                 source: str = "mpc", fallback: str = DEFAULT_FALLBACK, latency: int | None = None) -> None:
         cfg = config.validated(source)
+        if fallback not in FALLBACKS:
+            raise ConfigError(f"{source}: fallback = {fallback!r} (expected one of: {', '.join(FALLBACKS)})")
         model, w_variance = discrete_model(p), sample_variance(p)
         self.solver = LmiMpcSolver(model, cfg, w_variance=w_variance, source=source)
         self.oracle = np.asarray(self.solver.oracle.F, dtype=float)
         self.max_gain_age = int(max_gain_age)
-        self.background = BackgroundLmiSolver(model, cfg, w_variance) if self.solver.constrained else None
+        self.fallback = GainPath(fallback)
+        self.u_max = cfg.u_max
+        self.background: GainSource | None = None
+        if self.solver.constrained:
+            self.background = (BackgroundLmiSolver(model, cfg, w_variance) if latency is None
+                               else DelayedLmiSolver(model, cfg, w_variance, latency))
+        self.bank = GainBank(self.solver.g2w2, BANK_SIZE)
+        if self.solver.rest_certified is not None:
+            self.bank.add(self.solver.rest_certified)
         self.k = -1
         self.last_path: GainPath | None = None
-        self.gain_age = 0
+        self.gain_age = self.gain_age_max = 0
         self.path_counts: Counter[GainPath] = Counter()
 
     def reset(self) -> None:
         self.path_counts.clear()
+        self.gain_age_max = 0
+
+    def _choose(self, x: Vector) -> tuple[Matrix, GainPath, int]:
+        """(F, path, gain age) for state x of sample self.k."""
+        if self.background is None or self.solver.certified_alpha2(x) is not None:
+            return self.oracle, GainPath.CERTIFICATE, 0
+        self.background.offer(self.k, x)
+        for gain in self.background.received():
+            self.bank.add(gain)
+        self.bank.drop_older_than(self.k - self.max_gain_age)
+        best = self.bank.best(x)
+        if best is not None:
+            gain = best[0]
+            return gain.F, GainPath.CERTIFIED, 0 if gain.k < 0 else self.k - gain.k
+        return (self.oracle if self.fallback == GainPath.HINF else np.zeros_like(self.oracle)), self.fallback, 0
 
     def step(self, m: Vector) -> Vector:
         self.k += 1
         x = np.asarray(m, dtype=float)[STATE]
-        f, path, age = self.oracle, GainPath.CERTIFICATE, 0
-        if self.background is not None and self.solver.certified_alpha2(x) is None:
-            self.background.offer(self.k, x)
-            solved = self.background.newest()
-            age = 0 if solved is None else self.k - solved.k
-            if solved is not None and age <= self.max_gain_age:
-                f, path = solved.F, GainPath.SDP_AGED
-            else:
-                path = GainPath.HINF
+        f, path, age = self._choose(x)
         u: Vector = np.asarray(f, dtype=float) @ x
+        if path == GainPath.HINF and self.u_max is not None:
+            u = np.clip(u, -self.u_max, self.u_max)
         if u.shape != (N_INPUTS,) or not np.isfinite(u).all():
             u, path = np.zeros(N_INPUTS), GainPath.ZERO
         self.last_path, self.gain_age = path, age
+        self.gain_age_max = max(self.gain_age_max, age)
         self.path_counts[path] += 1
         return u
 

@@ -5,10 +5,12 @@ in a thread of the loop's process holds the GIL in chunks of milliseconds (docs/
 
 - `offer(k, x)` (in the loop, microseconds): hands the state x of sample k to the child process when it
   is idle (otherwise the state is dropped: the child is busy with an older one);
-- `newest()` (in the loop, microseconds): the newest SDP result received, tagged with the sample whose
-  state it was solved for, or None before the first one;
-- the child builds its own LmiMpcSolver from the same model and configuration and solves the states it
-  is handed; results come back through a pipe and are picked up without blocking.
+- `received()` (in the loop, microseconds): the gains certified since the last call
+  (railmpc_core.lmi.certified.CertifiedGain, each tagged with the sample whose state it was solved for);
+- the child builds its own LmiMpcSolver from the same model and configuration, solves the states it is
+  handed and certifies each SDP solution ((18) checked, the cap of (19)-(20) computed: the x-independent
+  part of the check, ~0.1 ms, stays out of the loop); results come back through a pipe and are picked up
+  without blocking.
 
 Which gain to apply is the real-time controller's choice (railmpc_core.controllers.mpc_realtime).
 `close()` (or the context manager) stops the child.
@@ -20,27 +22,24 @@ import multiprocessing as mp
 import os
 import time
 from collections import deque
-from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
 
-from railmpc_core.arrays import Matrix, Vector
+from railmpc_core.arrays import Vector
 from railmpc_core.controllers.gain_path import GainPath
-from railmpc_core.lmi.solver import LmiConfig, LmiMpcSolver
+from railmpc_core.lmi.certified import CertifiedGain, certify
+from railmpc_core.lmi.solver import SOLVE_TIMES_KEPT, LmiConfig, LmiMpcSolver, LmiResult
 from railmpc_core.vehicle import DiscreteModel
 
-SOLVE_TIMES_KEPT = 10_000  # the child's newest solve times held for percentiles (bounded: a 1 kHz process)
 
-
-@dataclass(frozen=True)
-class SolvedGain:
-    """An SDP gain F (2 x 10) solved in the child for the state of sample `k`; the solver's status."""
-
-    k: int
-    F: Matrix
-    status: str
+def _certified(solver: LmiMpcSolver, r: LmiResult, k: int) -> CertifiedGain | None:
+    """The certified gain of an SDP result for the state of sample k (None for the other paths or when
+    railmpc_core.lmi.certified.certify refuses it)."""
+    if r.path != GainPath.SDP or r.alpha2 is None or r.Q is None:
+        return None
+    return certify(solver.formulation, solver.inputs, solver.states, r.alpha2, r.Q, r.F, k)
 
 
 def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float) -> None:
@@ -52,7 +51,7 @@ def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_varianc
             break
         k, x = msg
         r = solver.solve(np.asarray(x))
-        conn.send(("result", (k, r.F, str(r.path), r.status, r.solve_ms)))
+        conn.send(("result", (k, _certified(solver, r, int(k)), r.status, r.solve_ms)))
 
 
 def _spawn_single_threaded(proc: mp.process.BaseProcess) -> None:
@@ -84,18 +83,18 @@ class BackgroundLmiSolver:
             raise RuntimeError("LMI background solver did not start")
         self._conn.recv()
         self._in_flight: int | None = None
-        self._newest: SolvedGain | None = None
+        self._received: list[CertifiedGain] = []
         self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)
 
     def _drain(self) -> None:
         while self._conn.poll():
             kind, payload = self._conn.recv()
             if kind == "result":
-                k, f, path, status, ms = payload
+                _k, gain, _status, ms = payload
                 self._in_flight = None
                 self.solve_ms.append(float(ms))
-                if path in (GainPath.SDP, GainPath.REST, GainPath.CERTIFICATE):  # a gain solved for its state
-                    self._newest = SolvedGain(int(k), np.asarray(f), str(status))
+                if isinstance(gain, CertifiedGain):
+                    self._received.append(gain)
 
     def offer(self, k: int, x: Vector) -> None:
         """Hand the state x (10,) of sample k to the child if it is idle (never waits)."""
@@ -104,10 +103,11 @@ class BackgroundLmiSolver:
             self._conn.send((k, np.asarray(x, dtype=float)))
             self._in_flight = k
 
-    def newest(self) -> SolvedGain | None:
-        """The newest gain received from the child (never waits), None before the first."""
+    def received(self) -> list[CertifiedGain]:
+        """The certified gains received from the child since the last call, oldest first (never waits)."""
         self._drain()
-        return self._newest
+        out, self._received = self._received, []
+        return out
 
     def wait_idle(self, timeout_s: float = 10.0) -> bool:
         """Block until no solve is in flight (for tests and shutdown), True if so."""
@@ -132,3 +132,33 @@ class BackgroundLmiSolver:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+class DelayedLmiSolver:
+    """The same interface solved inline, each result held back `latency` offers: a deterministic stand-in
+    for the child process (offline studies of the real-time controller, tests). `offer` blocks for the
+    solve; the result becomes visible to `received()` at the offer `latency` samples later."""
+
+    def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float, latency: int) -> None:
+        self.solver = LmiMpcSolver(model, config, w_variance=w_variance)
+        self.latency = max(1, int(latency))
+        self._pending: tuple[int, CertifiedGain | None] | None = None  # (sample it arrives at, gain)
+        self._received: list[CertifiedGain] = []
+        self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)
+
+    def offer(self, k: int, x: Vector) -> None:
+        if self._pending is not None and k >= self._pending[0]:
+            if self._pending[1] is not None:
+                self._received.append(self._pending[1])
+            self._pending = None
+        if self._pending is None:
+            r = self.solver.solve(np.asarray(x, dtype=float))
+            self.solve_ms.append(r.solve_ms)
+            self._pending = (k + self.latency, _certified(self.solver, r, k))
+
+    def received(self) -> list[CertifiedGain]:
+        out, self._received = self._received, []
+        return out
+
+    def close(self) -> None:
+        self._pending = None

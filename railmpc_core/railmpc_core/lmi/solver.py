@@ -31,6 +31,7 @@ from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import ALL_BACKENDS, Backend, BackendResult, make_backend
+from railmpc_core.lmi.certified import CertifiedGain, certify, constraint_cap
 from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint, default_scaling
 from railmpc_core.lmi.oracle import HinfSolution, InfeasibleGammaError, hinf_oracle, min_feasible_gamma2
 from railmpc_core.lmi.weights import DEFAULT_GAMMA2, DEFAULT_Q1, DEFAULT_Q2, DEFAULT_R1, Weights, performance_output
@@ -41,6 +42,7 @@ DEFAULT_WBAR = 0.5  # m/s: ~ one standard deviation of one track-velocity sample
 SUGGESTED_U_MAX = 60e3  # N per actuator
 SUGGESTED_DEFL_MAX = 0.06  # m, secondary deflection each end
 DEFAULT_BACKEND = "ipm"
+SOLVE_TIMES_KEPT = 10_000  # newest SDP solve times held for percentiles (bounded: a 1 kHz loop)
 PATHS = (GainPath.CERTIFICATE, GainPath.SDP, GainPath.REST, GainPath.LAST_GAIN)
 
 
@@ -125,25 +127,7 @@ class LmiResult:
 def _certificate_bounds(model: DiscreteModel, oracle: HinfSolution, wbar: float,
                         inputs: list[InputConstraint], states: list[StateConstraint]) -> float:
     """Largest alpha^2 at which (P = X, F = F_inf) satisfies every (19)_j and (20)_j (inf if none)."""
-    xinv = np.linalg.inv(oracle.X)
-    bound = math.inf
-    for con in inputs:
-        hf = con.H @ oracle.F
-        lam = float(np.linalg.eigvalsh(hf @ xinv @ hf.T).max())
-        if lam > 0:
-            bound = min(bound, con.ubar**2 / lam)
-    acl = model.A + model.B2 @ oracle.F
-    for scon in states:
-        s0 = scon.xbar**2 * np.eye(scon.E.shape[0]) - (1 + wbar**2) * scon.E @ model.B1 @ model.B1.T @ scon.E.T
-        if np.linalg.eigvalsh(s0).min() <= 0:
-            raise ConfigError(f"state constraint: xbar = {scon.xbar:g} is below the one-step disturbance reach "
-                              f"sqrt((1+wbar^2) |E B1|^2); (20) can never hold")
-        li = np.linalg.inv(np.linalg.cholesky(s0))
-        ea = li @ scon.E @ acl
-        lam = float(np.linalg.eigvalsh(ea @ xinv @ ea.T).max())
-        if lam > 0:
-            bound = min(bound, 1.0 / ((1 + wbar**2) * lam))
-    return bound
+    return constraint_cap(model, oracle.F, np.asarray(np.linalg.inv(oracle.X), dtype=np.float64), wbar, inputs, states)
 
 
 class LmiMpcSolver:
@@ -204,7 +188,9 @@ class LmiMpcSolver:
         return self._backend
 
     def _rest_gain(self) -> Matrix:
+        """The rest gain; also sets `rest_certified`, the rest gain with its certificate (P, cap)."""
         if self.g2w2 <= self.alpha2_bound:
+            self.rest_certified: CertifiedGain | None = CertifiedGain(self._f, self._x, self.alpha2_bound)
             return self._f
         r = self._sdp(np.zeros(N_STATES))
         if r.v is None:
@@ -213,7 +199,9 @@ class LmiMpcSolver:
                 f"guaranteed even at rest with gamma2 = {self.config.gamma2:g}, wbar = {self.config.wbar:g} "
                 f"(SDP at x0 = 0: {r.status} {r.detail}); raise the limits or lower wbar"
             )
-        return self.formulation.physical(*self.formulation.unpack(r.v))[3]
+        a2, q, _, f = self.formulation.physical(*self.formulation.unpack(r.v))
+        self.rest_certified = certify(self.formulation, self.inputs, self.states, a2, q, f)
+        return f
 
     def _sdp(self, x0: Vector) -> BackendResult:
         try:

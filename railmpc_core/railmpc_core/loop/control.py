@@ -5,8 +5,9 @@ older than the newest one; a repeated stamp (the lock-step sim re-asking) re-sen
 computed for it, so the controller is stepped exactly once per sample. Otherwise u[k] =
 controller.step(m[k]) goes through the safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew,
 watchdog, latched e-stop) to the driver. `values()` gives the diagnostics: the gain path of the last
-step and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age, step time, deadline
-misses, and the safety layer's counters.
+step and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age (last and largest),
+the median and 99th percentile of the LMI-MPC's SDP solve times (once there is one), step time, deadline misses, and the
+safety layer's counters.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import time
 from collections import Counter
 from collections.abc import Callable
 from typing import Protocol, runtime_checkable
+
+import numpy as np
 
 from railmpc_core.arrays import Vector
 from railmpc_core.controllers.base import Controller
@@ -29,7 +32,10 @@ class ReportsGainPath(Protocol):
 
     last_path: GainPath | None
     gain_age: int
+    gain_age_max: int
     path_counts: Counter[GainPath]
+
+    def solve_times_ms(self) -> list[float]: ...
 
 
 class ControlLoop:
@@ -73,6 +79,14 @@ class ControlLoop:
         last = self.reporter.last_path
         return "none" if last is None else str(last)
 
+    def _solve_percentiles(self) -> dict[str, float]:
+        """solve_ms_p50 / solve_ms_p99 of the LMI-MPC's newest SDP solves (absent before the first SDP)."""
+        times = [] if self.reporter is None else self.reporter.solve_times_ms()
+        if not times:
+            return {}
+        p50, p99 = np.percentile(times, [50, 99])
+        return {"solve_ms_p50": float(p50), "solve_ms_p99": float(p99)}
+
     def values(self) -> dict[str, object]:
         counts = self.linear_steps if self.reporter is None else self.reporter.path_counts
         return {
@@ -83,6 +97,8 @@ class ControlLoop:
             "solve_time_max_ms": 1e3 * self.step_max,
             "solve_time_mean_ms": 1e3 * self.step_sum / max(self.steps, 1),
             "gain_age": 0 if self.reporter is None else self.reporter.gain_age,
+            "gain_age_max": 0 if self.reporter is None else self.reporter.gain_age_max,
+            **self._solve_percentiles(),
             **{f"path_{p}": n for p, n in sorted(counts.items())},
             "deadline_misses": self.deadline_misses,
             **self.safety.values(),

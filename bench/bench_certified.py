@@ -1,0 +1,82 @@
+"""The real-time LMI-MPC offline: which gain it applies when the constraints bind, and the ride it gives.
+
+Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_certified.py [--duration 8] [--latency 10 ...]
+     [--fallback hinf zero] [--json]
+
+The controller is RealtimeMpcController with its SDPs solved inline and each result held back `latency`
+samples (DelayedLmiSolver: the solver process's timing made deterministic), on the random track (seed 1)
+with u_max = 60 kN, defl_max = 60 mm. Reported per run: the RMS over the run after the first 2 s, the
+path counts, the largest gain age, the peak force, and how often the newest SDP gain was certified at
+the current state (the check of railmpc_core.lmi.certified).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+from railmpc_core.controllers.mpc import MpcConfig
+from railmpc_core.controllers.mpc_realtime import FALLBACKS, RealtimeMpcController
+from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX
+from railmpc_core.measurement import STATE
+from railmpc_core.params import load_params
+from railmpc_core.plant import Plant
+from railmpc_core.report import rms_of_run
+from railmpc_core.track import random_track
+from railmpc_core.vehicle import discrete_model
+
+SKIP_S = 2.0
+
+
+def run(duration: float, latency: int, fallback: str, seed: int) -> dict[str, Any]:
+    p = load_params()
+    model = discrete_model(p)
+    cfg = MpcConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
+    ctrl = RealtimeMpcController(p, cfg, fallback=fallback, latency=latency)
+    w = random_track(p, duration, seed).inputs()
+    plant = Plant(model)
+    ms, us = np.empty((len(w), 15)), np.empty((len(w), 2))
+    newest_checked = newest_certified = 0
+    for k in range(len(w)):
+        m = plant.measure()
+        u = ctrl.step(m)
+        sdp_gains = [g for g in ctrl.bank.gains if g.k >= 0]
+        if ctrl.last_path not in ("certificate", None) and sdp_gains:
+            x, g = m[STATE], sdp_gains[-1]
+            newest_checked += 1
+            newest_certified += int(float(x @ g.P @ x) + ctrl.solver.g2w2 <= g.cap)
+        ms[k], us[k] = m, u
+        plant.advance(u, w[k])
+    ctrl.close()
+    rms = rms_of_run("mpc", ms, us, int(round(SKIP_S / model.dt))).to_json()
+    paths = {str(k): v for k, v in ctrl.path_counts.items()}
+    return {"latency": latency, "fallback": fallback, "rms": rms, "paths": paths,
+            "gain_age_max": ctrl.gain_age_max, "peak_force_kN": float(np.abs(us).max()) / 1e3,
+            "newest_sdp_gain_certified": newest_certified / max(newest_checked, 1), "samples": len(w)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=8.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--latency", type=int, nargs="+", default=[10])
+    ap.add_argument("--fallback", nargs="+", choices=FALLBACKS, default=list(FALLBACKS))
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    rows = [run(args.duration, lat, fb, args.seed) for lat in args.latency for fb in args.fallback]
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return
+    for r in rows:
+        acc, force = r["rms"]["acc_pctg"], r["rms"]["force_kN"]
+        print(f"latency {r['latency']:3d} fallback {r['fallback']:5s}: "
+              f"acc {acc['leading']:.2f} / {acc['centre']:.2f} / "
+              f"{acc['trailing']:.2f} %g, force {force['leading']:.2f} / {force['trailing']:.2f} kN, peak "
+              f"{r['peak_force_kN']:.1f} kN, paths {r['paths']}, gain_age_max {r['gain_age_max']}, newest SDP gain "
+              f"certified {100 * r['newest_sdp_gain_certified']:.0f} %")
+
+
+if __name__ == "__main__":
+    main()

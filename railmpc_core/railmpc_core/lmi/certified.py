@@ -1,0 +1,137 @@
+"""Gains certified at the current state: a feasible point of (17)-(20) at x[k] for a gain solved elsewhere.
+
+Of the LMIs of Theorem 3.1 only (17) depends on the state. For a solution (alpha^2, Q, Y = F Q) found at
+some other state, write P = alpha^2 Q^-1 and scale (Q, Y, alpha^2) -> t (Q, Y, alpha^2):
+
+- (18) is homogeneous in (Q, Y, alpha^2): it holds for every t > 0 once it holds (checked once per gain,
+  in the well-conditioned form (18h) of railmpc_core.lmi.formulation);
+- (17) at x: x'Q^-1 x / t + gamma^2 wbar^2 / (t alpha^2) <= 1, i.e. t alpha^2 >= x'Px + gamma^2 wbar^2;
+- (19)_j, (20)_j bound t alpha^2 from above (the certificate bounds of railmpc_core.lmi.solver with X^-1
+  replaced by P^-1 = Q / alpha^2)::
+
+      t alpha^2 <= cap = min_j  ubar_j^2 / lambda_max(H_j F P^-1 F' H_j'),
+                               1 / ((1+wbar^2) lambda_max(S0_j^-1/2 E_j Acl P^-1 Acl' E_j' S0_j^-1/2))
+
+So the gain F is certified at x -- feasible for (17)-(20) at x with its own Q and alpha^2, scaled -- iff
+
+      alpha^2(x) = x'Px + gamma^2 wbar^2 <= cap,
+
+one quadratic form and a comparison, and alpha^2(x) is the bound on the cost it guarantees there (the
+objective of Theorem 3.1 at that feasible point). The certificate of railmpc_core.lmi.solver is the case
+P = X, F = F_inf. `GainBank` holds a bounded set of certified gains and picks, at x, the one certified
+there with the smallest alpha^2(x).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from railmpc_core.arrays import Matrix, Vector
+from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.formulation import InputConstraint, LmiFormulation, StateConstraint
+from railmpc_core.vehicle import DiscreteModel
+
+BOUNDED_REAL_TOL = 1e-6  # (18h) smallest eigenvalue >= -tol * (1 + largest |entry|): the SDP's own tolerance
+
+
+def constraint_cap(model: DiscreteModel, F: Matrix, q_unit: Matrix, wbar: float,
+                   inputs: Sequence[InputConstraint], states: Sequence[StateConstraint]) -> float:
+    """Largest alpha^2 at which (F, Q = alpha^2 q_unit) satisfies every (19)_j and (20)_j (inf if none).
+
+    q_unit = P^-1 (10 x 10, SI). ConfigError when a state limit is below the one-step disturbance reach."""
+    cap = math.inf
+    for con in inputs:
+        hf = con.H @ F
+        lam = float(np.linalg.eigvalsh(hf @ q_unit @ hf.T).max())
+        if lam > 0:
+            cap = min(cap, con.ubar**2 / lam)
+    acl = model.A + model.B2 @ F
+    for scon in states:
+        s0 = scon.xbar**2 * np.eye(scon.E.shape[0]) - (1 + wbar**2) * scon.E @ model.B1 @ model.B1.T @ scon.E.T
+        if np.linalg.eigvalsh(s0).min() <= 0:
+            raise ConfigError(f"state constraint: xbar = {scon.xbar:g} is below the one-step disturbance reach "
+                             f"sqrt((1+wbar^2) |E B1|^2); (20) can never hold")
+        li = np.linalg.inv(np.linalg.cholesky(s0))
+        ea = li @ scon.E @ acl
+        lam = float(np.linalg.eigvalsh(ea @ q_unit @ ea.T).max())
+        if lam > 0:
+            cap = min(cap, 1.0 / ((1 + wbar**2) * lam))
+    return cap
+
+
+def bounded_real_margin(form: LmiFormulation, alpha2: float, Q: Matrix, F: Matrix) -> float:
+    """Smallest eigenvalue of -(18h) at (alpha^2, Q, Y = F Q), relative to 1 + its largest |entry| (>= 0 when
+    (18) holds; scale-free: (18) is homogeneous)."""
+    ah, qh, yh = form.scaled_from_physical(alpha2, Q, F @ Q)
+    block = form.blocks(ah, qh, yh, np.zeros(form.n))[1]
+    return float(np.linalg.eigvalsh(block).min()) / (1.0 + float(np.abs(block).max()))
+
+
+@dataclass(frozen=True)
+class CertifiedGain:
+    """u = F x (2 x 10) with P = alpha^2 Q^-1 (10 x 10) satisfying (18), and `cap` (the largest alpha^2 at which
+    (19)-(20) hold for Q = alpha^2 P^-1). `k`: the sample whose state it was solved for (-1: not a sample)."""
+
+    F: Matrix
+    P: Matrix
+    cap: float
+    k: int = -1
+
+
+def certify(form: LmiFormulation, inputs: Sequence[InputConstraint], states: Sequence[StateConstraint],
+            alpha2: float, Q: Matrix, F: Matrix, k: int = -1) -> CertifiedGain | None:
+    """The CertifiedGain of an SDP solution (alpha^2, Q, F), or None when (18) does not hold to
+    BOUNDED_REAL_TOL, Q is not positive definite, or a number is not finite."""
+    if not (math.isfinite(alpha2) and alpha2 > 0 and np.isfinite(Q).all() and np.isfinite(F).all()):
+        return None
+    q = 0.5 * (Q + Q.T)
+    if np.linalg.eigvalsh(q).min() <= 0 or bounded_real_margin(form, alpha2, q, F) < -BOUNDED_REAL_TOL:
+        return None
+    q_unit = q / alpha2
+    p = np.linalg.inv(q_unit)
+    cap = constraint_cap(form.model, F, q_unit, form.wbar, inputs, states)
+    return CertifiedGain(np.asarray(F, dtype=float), 0.5 * (p + p.T), cap, k)
+
+
+class GainBank:
+    """At most `size` certified gains (the oldest dropped first); `best(x)` picks among them.
+
+    The P of all gains are stacked, so the choice at x costs one batched quadratic form (microseconds)."""
+
+    def __init__(self, g2w2: float, size: int) -> None:
+        self.g2w2, self.size = g2w2, max(1, int(size))
+        self.gains: list[CertifiedGain] = []
+        self._p = np.empty((0, 0, 0))
+        self._cap = np.empty(0)
+
+    def add(self, gain: CertifiedGain) -> None:
+        self.gains = [*self.gains, gain][-self.size:]
+        self._p = np.stack([g.P for g in self.gains])
+        self._cap = np.array([g.cap for g in self.gains])
+
+    def drop_older_than(self, k: int) -> None:
+        """Forget the gains solved for samples before k (those not tied to a sample stay)."""
+        keep = [g for g in self.gains if g.k < 0 or g.k >= k]
+        if len(keep) != len(self.gains):
+            self.gains = []
+            for g in keep:
+                self.add(g)
+            if not keep:
+                self._p, self._cap = np.empty((0, 0, 0)), np.empty(0)
+
+    def best(self, x: Vector) -> tuple[CertifiedGain, float] | None:
+        """The gain certified at x with the smallest alpha^2(x) = x'Px + gamma^2 wbar^2, and that alpha^2;
+        None when no gain is certified at x."""
+        if not self.gains:
+            return None
+        a2 = (self._p @ x) @ x + self.g2w2
+        a2 = np.where(a2 <= self._cap, a2, np.inf)
+        i = int(np.argmin(a2))
+        return None if not math.isfinite(float(a2[i])) else (self.gains[i], float(a2[i]))
+
+    def __len__(self) -> int:
+        return len(self.gains)
