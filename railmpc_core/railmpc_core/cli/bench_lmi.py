@@ -39,7 +39,7 @@ from railmpc_core.vehicle import discrete_model
 
 SCALES = (0.5, 1.0, 1.5, 2.0)
 TARGETS = {"certificate_p99_us": 50.0, "sdp_p50_ms": 10.0, "sdp_p99_ms": 25.0, "sdp_success": 1.0,
-           "baseline_ratio": 10.0}
+           "baseline_ratio": 10.0, "in_loop_p50_ms": 0.3, "in_loop_p99_ms": 1.0, "in_loop_alpha2_rel_err": 1e-3}
 
 
 def bench_states(solver: LmiMpcSolver, w_variance: float, n: int, seed: int) -> list[np.ndarray]:
@@ -147,6 +147,51 @@ def bench_baseline(solver: LmiMpcSolver, states: list[np.ndarray]) -> dict[str, 
     return {**summary(lat_b, ok_b, len(states), "ms"), "note": "(17)-(20) as printed, cvxpy+Clarabel"}
 
 
+def closed_loop_binding_states(p: Any, n: int, seed: int) -> list[np.ndarray]:
+    """n consecutive states from t = 2 s of the real-time MPC's constrained closed loop on the random track
+    (seed), SDP results 10 samples late (DelayedLmiSolver), on which the certificate fails."""
+    from railmpc_core.controllers.mpc_realtime import RealtimeMpcController
+    from railmpc_core.measurement import STATE
+    from railmpc_core.plant import Plant
+    from railmpc_core.track import random_track
+
+    ctrl = RealtimeMpcController(p, LmiConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX), latency=10)
+    w = random_track(p, 2.0 + n * p.sample_time, seed).inputs()
+    plant, xs = Plant(discrete_model(p)), []
+    for k in range(len(w)):
+        m = plant.measure()
+        if k >= len(w) - n:
+            xs.append(m[STATE].copy())
+        plant.advance(ctrl.step(m), w[k])
+    ctrl.close()
+    return [x for x in xs if ctrl.solver.certified_alpha2(x) is None]
+
+
+def bench_in_loop(solver: LmiMpcSolver, states: list[np.ndarray]) -> dict[str, Any]:
+    """The SDP at consecutive closed-loop states, tracked: each solve starts from the previous sample's
+    iterate (IpmBackend.track), thread CPU time (ms); a success when it is optimal, (19)-(20) hold
+    (check_constraints >= -1e-6) and alpha^2 is within 1e-3 of a cold solve (the default path) of the same state."""
+    backend = solver.backend()
+    form = solver.formulation
+    cpu, errs, iters, ok, warm = [], [], [], 0, None
+    for x in states:
+        cold = solver.solve(x)
+        tc = time.thread_time()
+        r = backend.track(x, warm)  # type: ignore[attr-defined]
+        cpu.append((time.thread_time() - tc) * 1e3)
+        warm = r.warm
+        iters.append(float(r.iterations))
+        if r.status != "optimal" or cold.alpha2 is None:
+            continue
+        a2, q, _, f = form.physical(*form.unpack(r.v))
+        err = abs(a2 / cold.alpha2 - 1)
+        errs.append(err)
+        ok += err <= 1e-3 and min(check_constraints(solver.model, solver.config, f, q).values()) >= -1e-6
+    return {"p50_ms": pct(cpu, 50), "p99_ms": pct(cpu, 99), "success": ok, "samples": len(states),
+            "alpha2_rel_err_max": max(errs) if errs else math.nan, "iterations_p50": pct(iters, 50),
+            "method": "ipm warm-started from the previous sample's iterate at mu = 1e-3 mu_0, to convergence"}
+
+
 def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     p = vehicle_params(args)
     model = discrete_model(p)
@@ -177,6 +222,8 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
         out["baseline_ratio_p50"] = out["baseline_cvxpy_paper"]["p50_ms"] / first if first else math.nan
         if "cvxpy" in sdp:
             out["cvxpy_scaled_ratio_p50"] = sdp["cvxpy"]["p50_ms"] / first if first else math.nan
+    if args.in_loop_samples > 0:
+        out["in_loop"] = bench_in_loop(solver, closed_loop_binding_states(p, args.in_loop_samples, 1))
     out["targets"] = TARGETS
     return out
 
@@ -202,6 +249,11 @@ def cmd_bench_lmi(args: argparse.Namespace) -> int:
                      f"success {b['success']}/{b['n']}; ratio {out['baseline_ratio_p50']:.1f}x")
     if "cvxpy_scaled_ratio_p50" in out:
         lines.append(f"cvxpy+Clarabel on the scaled form / {DEFAULT_BACKEND}: {out['cvxpy_scaled_ratio_p50']:.1f}x")
+    if "in_loop" in out:
+        il = out["in_loop"]
+        lines.append(f"in loop (tracked, thread CPU): p50 {il['p50_ms']:.2f} ms, p99 {il['p99_ms']:.2f} ms, success "
+                     f"{il['success']}/{il['samples']}, alpha2 rel err max {il['alpha2_rel_err_max']:.1e}, "
+                     f"iterations p50 {il['iterations_p50']:g}")
     print("\n".join(lines))
     return 0
 
@@ -217,6 +269,9 @@ def register_lmi(bench_subparsers: Any) -> None:
     b.add_argument("--backends", type=lambda t: [x for x in t.split(",") if x], default=list(REFERENCE_BACKENDS),
                    help="reference backends, comma-separated (default: %(default)s)")
     b.add_argument("--no-baseline", action="store_true", help="skip the cvxpy baseline")
+    b.add_argument("--in-loop-samples", type=int, default=300,
+                   help="consecutive closed-loop samples for the in-loop (tracked) solve, 0: skip "
+                   "(default: %(default)s)")
     add_vehicle_options(b)
     b.set_defaults(func=cmd_bench_lmi)
 
