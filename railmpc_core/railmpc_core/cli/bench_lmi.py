@@ -147,9 +147,11 @@ def bench_baseline(solver: LmiMpcSolver, states: list[np.ndarray]) -> dict[str, 
     return {**summary(lat_b, ok_b, len(states), "ms"), "note": "(17)-(20) as printed, cvxpy+Clarabel"}
 
 
-def closed_loop_binding_states(p: Any, n: int, seed: int) -> list[np.ndarray]:
-    """n consecutive states from t = 2 s of the real-time MPC's constrained closed loop on the random track
-    (seed), SDP results 10 samples late (DelayedLmiSolver), on which the certificate fails."""
+def closed_loop_binding_states(p: Any, n: int, seed: int) -> list[tuple[np.ndarray, float | None, float]]:
+    """n consecutive samples from t = 2 s of the real-time MPC's constrained closed loop on the random track
+    (seed), SDP results 10 samples late (DelayedLmiSolver): for each on which the certificate fails, the state,
+    the alpha^2 guaranteed there by the gain the controller applied (None on the fallback) and the thread CPU
+    time of that choice (us)."""
     from railmpc_core.controllers.mpc_realtime import RealtimeMpcController
     from railmpc_core.measurement import STATE
     from railmpc_core.plant import Plant
@@ -157,39 +159,52 @@ def closed_loop_binding_states(p: Any, n: int, seed: int) -> list[np.ndarray]:
 
     ctrl = RealtimeMpcController(p, LmiConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX), latency=10)
     w = random_track(p, 2.0 + n * p.sample_time, seed).inputs()
-    plant, xs = Plant(discrete_model(p)), []
+    plant, out = Plant(discrete_model(p)), []
     for k in range(len(w)):
         m = plant.measure()
-        if k >= len(w) - n:
-            xs.append(m[STATE].copy())
         plant.advance(ctrl.step(m), w[k])
+        x = m[STATE].copy()
+        if k >= len(w) - n and ctrl.solver.certified_alpha2(x) is None:
+            tc = time.thread_time()
+            best = ctrl.bank.best(x)
+            us = (time.thread_time() - tc) * 1e6
+            out.append((x, None if best is None else best[1], us))
     ctrl.close()
-    return [x for x in xs if ctrl.solver.certified_alpha2(x) is None]
+    return out
 
 
-def bench_in_loop(solver: LmiMpcSolver, states: list[np.ndarray]) -> dict[str, Any]:
+def bench_in_loop(solver: LmiMpcSolver, samples: list[tuple[np.ndarray, float | None, float]]) -> dict[str, Any]:
     """The SDP at consecutive closed-loop states, tracked: each solve starts from the previous sample's
     iterate (IpmBackend.track), thread CPU time (ms); a success when it is optimal, (19)-(20) hold
-    (check_constraints >= -1e-6) and alpha^2 is within 1e-3 of a cold solve (the default path) of the same state."""
+    (check_constraints >= -1e-6) and alpha^2 is within 1e-3 of a cold solve (the default path) of the same
+    state. "certified": the real-time controller's in-loop choice on the same samples (GainBank.best: its
+    time, how often a gain was certified, and its guaranteed alpha^2 over the cold optimum)."""
     backend = solver.backend()
     form = solver.formulation
-    cpu, errs, iters, ok, warm = [], [], [], 0, None
-    for x in states:
+    cpu, errs, iters, ratios, ok, warm = [], [], [], [], 0, None
+    for x, a2_bank, _ in samples:
         cold = solver.solve(x)
         tc = time.thread_time()
         r = backend.track(x, warm)  # type: ignore[attr-defined]
         cpu.append((time.thread_time() - tc) * 1e3)
         warm = r.warm
         iters.append(float(r.iterations))
+        if cold.alpha2 is not None and a2_bank is not None:
+            ratios.append(a2_bank / cold.alpha2)
         if r.status != "optimal" or cold.alpha2 is None:
             continue
         a2, q, _, f = form.physical(*form.unpack(r.v))
         err = abs(a2 / cold.alpha2 - 1)
         errs.append(err)
         ok += err <= 1e-3 and min(check_constraints(solver.model, solver.config, f, q).values()) >= -1e-6
-    return {"p50_ms": pct(cpu, 50), "p99_ms": pct(cpu, 99), "success": ok, "samples": len(states),
+    choice_us = [t for _, _, t in samples]
+    certified = {"p50_us": pct(choice_us, 50), "p99_us": pct(choice_us, 99),
+                 "certified_fraction": len(ratios) / len(samples) if samples else math.nan,
+                 "alpha2_ratio_p50": pct(ratios, 50), "alpha2_ratio_p99": pct(ratios, 99)}
+    return {"p50_ms": pct(cpu, 50), "p99_ms": pct(cpu, 99), "success": ok, "samples": len(samples),
             "alpha2_rel_err_max": max(errs) if errs else math.nan, "iterations_p50": pct(iters, 50),
-            "method": "ipm warm-started from the previous sample's iterate at mu = 1e-3 mu_0, to convergence"}
+            "method": "ipm warm-started from the previous sample's iterate at mu = 1e-3 mu_0, to convergence",
+            "certified": certified}
 
 
 def run_bench(args: argparse.Namespace) -> dict[str, Any]:
@@ -254,6 +269,10 @@ def cmd_bench_lmi(args: argparse.Namespace) -> int:
         lines.append(f"in loop (tracked, thread CPU): p50 {il['p50_ms']:.2f} ms, p99 {il['p99_ms']:.2f} ms, success "
                      f"{il['success']}/{il['samples']}, alpha2 rel err max {il['alpha2_rel_err_max']:.1e}, "
                      f"iterations p50 {il['iterations_p50']:g}")
+        ce = il["certified"]
+        lines.append(f"in loop, certified gain (GainBank.best): p50 {ce['p50_us']:.1f} us, p99 {ce['p99_us']:.1f} us, "
+                     f"certified on {100 * ce['certified_fraction']:.0f} %, alpha2 / optimum p50 "
+                     f"{ce['alpha2_ratio_p50']:.3f}, p99 {ce['alpha2_ratio_p99']:.3f}")
     print("\n".join(lines))
     return 0
 
