@@ -1,12 +1,13 @@
 """The real-time LMI-MPC offline: which gain it applies when the constraints bind, and the ride it gives.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_certified.py [--duration 8] [--latency 10 ...]
-     [--fallback hinf zero] [--json]
+     [--fallback hinf zero] [--aged] [--json]
 
 The controller is RealtimeMpcController with its SDPs solved inline and each result held back `latency`
 samples (DelayedLmiSolver: the solver process's timing made deterministic), on the random track (seed 1)
 with u_max = 60 kN, defl_max = 60 mm. Reported per run: the RMS over the run after the first 2 s, the
-path counts, the largest gain age, the peak force, and how often the newest SDP gain was certified at
+path counts (the controller's choice; in the --aged runs the gain it would have applied), the largest
+gain age, the peak force, and how often the newest SDP gain was certified at
 the current state (the check of railmpc_core.lmi.certified).
 """
 
@@ -30,7 +31,9 @@ from railmpc_core.vehicle import discrete_model
 SKIP_S = 2.0
 
 
-def run(duration: float, latency: int, fallback: str, seed: int) -> dict[str, Any]:
+def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = False) -> dict[str, Any]:
+    """One run; aged: for comparison, where the certificate fails apply the newest SDP gain whether or not it is
+    certified at x[k] (F_inf before the first), the force the controller computed is discarded."""
     p = load_params()
     model = discrete_model(p)
     cfg = MpcConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
@@ -47,12 +50,14 @@ def run(duration: float, latency: int, fallback: str, seed: int) -> dict[str, An
             x, g = m[STATE], sdp_gains[-1]
             newest_checked += 1
             newest_certified += int(float(x @ g.P @ x) + ctrl.solver.g2w2 <= g.cap)
+            if aged:
+                u = g.F @ x
         ms[k], us[k] = m, u
         plant.advance(u, w[k])
     ctrl.close()
     rms = rms_of_run("mpc", ms, us, int(round(SKIP_S / model.dt))).to_json()
     paths = {str(k): v for k, v in ctrl.path_counts.items()}
-    return {"latency": latency, "fallback": fallback, "rms": rms, "paths": paths,
+    return {"latency": latency, "fallback": "aged (uncertified)" if aged else fallback, "rms": rms, "paths": paths,
             "gain_age_max": ctrl.gain_age_max, "peak_force_kN": float(np.abs(us).max()) / 1e3,
             "newest_sdp_gain_certified": newest_certified / max(newest_checked, 1), "samples": len(w)}
 
@@ -62,16 +67,18 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--latency", type=int, nargs="+", default=[10])
-    ap.add_argument("--fallback", nargs="+", choices=FALLBACKS, default=list(FALLBACKS))
+    ap.add_argument("--fallback", nargs="*", choices=FALLBACKS, default=list(FALLBACKS))
+    ap.add_argument("--aged", action="store_true", help="also: the newest SDP gain applied uncertified")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     rows = [run(args.duration, lat, fb, args.seed) for lat in args.latency for fb in args.fallback]
+    rows += [run(args.duration, lat, "hinf", args.seed, aged=True) for lat in args.latency if args.aged]
     if args.json:
         print(json.dumps(rows, indent=1))
         return
     for r in rows:
         acc, force = r["rms"]["acc_pctg"], r["rms"]["force_kN"]
-        print(f"latency {r['latency']:3d} fallback {r['fallback']:5s}: "
+        print(f"latency {r['latency']:3d} {r['fallback']:5s}: "
               f"acc {acc['leading']:.2f} / {acc['centre']:.2f} / "
               f"{acc['trailing']:.2f} %g, force {force['leading']:.2f} / {force['trailing']:.2f} kN, peak "
               f"{r['peak_force_kN']:.1f} kN, paths {r['paths']}, gain_age_max {r['gain_age_max']}, newest SDP gain "

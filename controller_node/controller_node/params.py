@@ -44,7 +44,7 @@ MPC_PARAMS = (
     ParamSpec(
         "mpc_max_gain_age",
         DEFAULT_MAX_GAIN_AGE,
-        "realtime: an SDP gain is fresh for this many samples",
+        "realtime: SDP gains solved for older states leave the certified bank (samples)",
         True,
         1,
         100000,
