@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 from railmpc_core.controllers.mpc import MpcConfig
-from railmpc_core.controllers.mpc_realtime import FALLBACKS, RealtimeMpcController
+from railmpc_core.controllers.mpc_realtime import DEFAULT_MAX_GAIN_AGE, FALLBACKS, RealtimeMpcController
 from railmpc_core.lmi.solver import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX
 from railmpc_core.measurement import STATE
 from railmpc_core.params import load_params
@@ -31,13 +31,14 @@ from railmpc_core.vehicle import discrete_model
 SKIP_S = 2.0
 
 
-def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = False) -> dict[str, Any]:
+def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = False,
+        max_gain_age: int = DEFAULT_MAX_GAIN_AGE) -> dict[str, Any]:
     """One run; aged: for comparison, where the certificate fails apply the newest SDP gain whether or not it is
     certified at x[k] (F_inf before the first), the force the controller computed is discarded."""
     p = load_params()
     model = discrete_model(p)
     cfg = MpcConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
-    ctrl = RealtimeMpcController(p, cfg, fallback=fallback, latency=latency)
+    ctrl = RealtimeMpcController(p, cfg, max_gain_age, fallback=fallback, latency=latency)
     w = random_track(p, duration, seed).inputs()
     plant = Plant(model)
     ms, us = np.empty((len(w), 15)), np.empty((len(w), 2))
@@ -57,7 +58,8 @@ def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = Fa
     ctrl.close()
     rms = rms_of_run("mpc", ms, us, int(round(SKIP_S / model.dt))).to_json()
     paths = {str(k): v for k, v in ctrl.path_counts.items()}
-    return {"latency": latency, "fallback": "aged (uncertified)" if aged else fallback, "rms": rms, "paths": paths,
+    return {"latency": latency, "max_gain_age": max_gain_age,
+            "fallback": "aged (uncertified)" if aged else fallback, "rms": rms, "paths": paths,
             "gain_age_max": ctrl.gain_age_max, "peak_force_kN": float(np.abs(us).max()) / 1e3,
             "newest_sdp_gain_certified": newest_certified / max(newest_checked, 1), "samples": len(w)}
 
@@ -69,16 +71,18 @@ def main() -> None:
     ap.add_argument("--latency", type=int, nargs="+", default=[10])
     ap.add_argument("--fallback", nargs="*", choices=FALLBACKS, default=list(FALLBACKS))
     ap.add_argument("--aged", action="store_true", help="also: the newest SDP gain applied uncertified")
+    ap.add_argument("--max-gain-age", type=int, default=DEFAULT_MAX_GAIN_AGE, help="samples (default: %(default)s)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    rows = [run(args.duration, lat, fb, args.seed) for lat in args.latency for fb in args.fallback]
-    rows += [run(args.duration, lat, "hinf", args.seed, aged=True) for lat in args.latency if args.aged]
+    age = args.max_gain_age
+    rows = [run(args.duration, lat, fb, args.seed, max_gain_age=age) for lat in args.latency for fb in args.fallback]
+    rows += [run(args.duration, lat, "hinf", args.seed, True, age) for lat in args.latency if args.aged]
     if args.json:
         print(json.dumps(rows, indent=1))
         return
     for r in rows:
         acc, force = r["rms"]["acc_pctg"], r["rms"]["force_kN"]
-        print(f"latency {r['latency']:3d} {r['fallback']:5s}: "
+        print(f"latency {r['latency']:3d} max age {r['max_gain_age']} {r['fallback']:5s}: "
               f"acc {acc['leading']:.2f} / {acc['centre']:.2f} / "
               f"{acc['trailing']:.2f} %g, force {force['leading']:.2f} / {force['trailing']:.2f} kN, peak "
               f"{r['peak_force_kN']:.1f} kN, paths {r['paths']}, gain_age_max {r['gain_age_max']}, newest SDP gain "

@@ -37,7 +37,7 @@ from railmpc_core.params import VehicleParams
 from railmpc_core.track import sample_variance
 from railmpc_core.vehicle import N_INPUTS, discrete_model
 
-DEFAULT_MAX_GAIN_AGE = 250  # samples: SDP gains solved for older states leave the bank
+DEFAULT_MAX_GAIN_AGE = 10_000  # samples: SDP gains solved for older states leave the bank (docs/lmi.md, section 6)
 BANK_SIZE = 64  # certified gains held (the newest)
 FALLBACKS = (GainPath.HINF, GainPath.ZERO)
 DEFAULT_FALLBACK = GainPath.HINF
