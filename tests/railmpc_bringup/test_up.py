@@ -63,7 +63,8 @@ def test_a_node_that_fails_ends_the_run_at_once(tmp_path: Path) -> None:
     out = json.loads(done.stdout)
     assert out["exit_codes"]["controller"] == 2 and out["steps"] < 60000
     assert "no actuator driver 'nope'" in (tmp_path / "controller.log").read_text()
-    assert "controller exited with status 2: error: node 'controller' parameter 'driver': no actuator driver 'nope'" in done.stderr
+    reason = "controller exited with status 2: error: node 'controller' parameter 'driver': no actuator driver 'nope'"
+    assert reason in done.stderr
 
 
 def test_a_param_gets_its_declared_type_and_skip_leaves_out_the_transient(tmp_path: Path) -> None:
