@@ -9,6 +9,15 @@ white with variance sigma^2 = W/dt (railmpc_core.track)::
     var(m) = diag(Gm Pzz Gm'),  var(u) = diag(Gu Pzz Gu')
 
 This is the stationary variance of the very samples the simulation reports (y[k] with u[k-1]).
+
+With actuators (railmpc_core.actuator) the controller is their series connection (railmpc_core.actuated:
+the lag and the delay line as extra states), and the load-cell noise n[k] (white, noise_rms^2 per
+actuator) is a second input: it adds to the force the plant gets, so it enters like u,
+Bn = [B2; 0; I], and the reported force is Gu z + n::
+
+    P = Aaug P Aaug' + sigma^2 Baug Baug' + noise_rms^2 Bn Bn',  var(u) = diag(Gu Pzz Gu') + noise_rms^2
+
+The rate limit, the rating and the resolution are not in it (railmpc predict refuses the first two).
 """
 
 from __future__ import annotations
@@ -18,6 +27,8 @@ import math
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
+from railmpc_core.actuated import series
+from railmpc_core.actuator import ActuatorParams
 from railmpc_core.closed_loop import close_loop
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.errors import ConfigError
@@ -25,11 +36,15 @@ from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS
 from railmpc_core.params import VehicleParams
 from railmpc_core.report import RmsResult
 from railmpc_core.track import white_noise_intensity
-from railmpc_core.vehicle import discrete_model
+from railmpc_core.vehicle import N_INPUTS, N_STATES, discrete_model
 
 
-def predict_rms(controller: LinearController, p: VehicleParams) -> RmsResult:
-    """Stationary RMS of the vehicle under `controller` on the random track of `p`."""
+def predict_rms(controller: LinearController, p: VehicleParams, actuator: ActuatorParams | None = None) -> RmsResult:
+    """Stationary RMS of the vehicle under `controller` (behind `actuator`: its linear part and noise) on the
+    random track of `p`."""
+    noise = 0.0 if actuator is None else actuator.noise_rms
+    if actuator is not None:
+        controller = series(controller, actuator, p.sample_time)
     loop = close_loop(discrete_model(p), controller)
     if loop.spectral_radius >= 1.0:
         raise ConfigError(
@@ -46,9 +61,15 @@ def predict_rms(controller: LinearController, p: VehicleParams) -> RmsResult:
         a_aug[nz + 1 :, nz : nz + n_delay - 1] = np.eye(n_delay - 1)
         b_aug = np.zeros(nz + n_delay)
         b_aug[:nz], b_aug[nz] = loop.Bcl[:, 0], 1.0
-    cov = solve_discrete_lyapunov(a_aug, variance * np.outer(b_aug, b_aug))[:nz, :nz]
+    drive = variance * np.outer(b_aug, b_aug)
+    if noise > 0:  # the load-cell noise enters where u does: x through B2, and u_prev
+        b_noise = np.zeros((a_aug.shape[0], N_INPUTS))
+        b_noise[:N_STATES] = discrete_model(p).B2
+        b_noise[nz - N_INPUTS : nz] = np.eye(N_INPUTS)
+        drive += noise**2 * b_noise @ b_noise.T
+    cov = solve_discrete_lyapunov(a_aug, drive)[:nz, :nz]
     var_m = np.einsum("ij,jk,ik->i", loop.Gm, cov, loop.Gm)
-    var_u = np.einsum("ij,jk,ik->i", loop.Gu, cov, loop.Gu)
+    var_u = np.einsum("ij,jk,ik->i", loop.Gu, cov, loop.Gu) + noise**2
     if not (np.all(np.isfinite(var_m)) and np.all(var_m >= -1e-12 * math.fsum(abs(var_m)))):
         raise ArithmeticError(f"Lyapunov solution for '{controller.name}' is not a covariance")
     std_m, std_u = np.sqrt(np.maximum(var_m, 0.0)), np.sqrt(np.maximum(var_u, 0.0))

@@ -6,8 +6,9 @@ Two engines give the same samples m[k], u[k] (railmpc_core.measurement):
 - "batch": for linear controllers, the closed loop (railmpc_core.closed_loop) in modal coordinates,
   z = V q with Acl = V diag(lambda) V^-1 and q_j[k+1] = lambda_j q_j[k] + (V^-1 Bcl w[k])_j run by
   scipy.signal.lfilter; equal to "step" to rounding (~1e-12 relative), much faster.
-"auto" picks "batch" when the controller is a LinearController and its modal basis well conditioned, else
-"step". The LMI-MPC always steps (it solves Theorem 3.1 every sample), even where its optimum is linear.
+"auto" picks "batch" when the controller is a LinearController (alone, or behind actuators whose linear
+part is all there is, railmpc_core.actuated) and its modal basis well conditioned, else "step".
+The LMI-MPC always steps (it solves Theorem 3.1 every sample), even where its optimum is linear.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
+from railmpc_core.actuated import Actuated
 from railmpc_core.arrays import Matrix
 from railmpc_core.closed_loop import close_loop
 from railmpc_core.controllers.base import Controller, LinearController
@@ -69,10 +71,14 @@ def simulate_steps(controller: Controller, model: DiscreteModel, track: Track, p
 
 
 def simulate_batch(controller: Controller, model: DiscreteModel, track: Track) -> Run | None:
-    """The "batch" engine, or None when the controller is not a LinearController or its modes are ill conditioned."""
-    if not isinstance(controller, LinearController):
+    """The "batch" engine, or None when the controller is not a LinearController (nor one behind linear, noise-free
+    actuators) or its modes are ill conditioned."""
+    linear = controller if isinstance(controller, LinearController) else None
+    if isinstance(controller, Actuated):  # the actuators' linear part as extra states
+        linear = controller.batch_form()
+    if linear is None:
         return None
-    loop = close_loop(model, controller)
+    loop = close_loop(model, linear)
     lam, v = np.linalg.eig(loop.Acl)
     if np.linalg.cond(v) > MAX_MODAL_CONDITION:
         return None

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from typing import Any
 
+from railmpc_core.actuated import Actuated
+from railmpc_core.actuator import ActuatorParams, parse_actuator
 from railmpc_core.cli.common import (
     add_controller_options,
     add_vehicle_options,
@@ -15,6 +18,7 @@ from railmpc_core.cli.common import (
     finite_float,
     vehicle_params,
 )
+from railmpc_core.controllers.base import Controller
 from railmpc_core.errors import ConfigError
 from railmpc_core.predict import predict_rms
 from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_span
@@ -28,7 +32,19 @@ def predicted(name: str, args: argparse.Namespace) -> RmsResult:
     linear = controller_from_args(name, args, p).linear_form()
     if linear is None:
         raise ConfigError(f"--controller {name}: no linear form to analyse")
-    return predict_rms(linear, p)
+    actuator = args.actuator
+    if actuator is not None and not (math.isinf(actuator.rate_limit) and math.isinf(actuator.rating)):
+        raise ConfigError(f"--actuator {actuator.describe()}: a rate limit or rating is not linear; predict models "
+                          "the lag, the delay and the noise only (simulate models them all)")
+    return predict_rms(linear, p, actuator)
+
+
+def with_actuator(controller: Controller, args: argparse.Namespace, dt: float) -> Controller:
+    """The controller behind the actuators of --actuator (unchanged for the ideal actuator)."""
+    actuator: ActuatorParams | None = args.actuator
+    if actuator is None or actuator == ActuatorParams():
+        return controller
+    return Actuated(controller, actuator, dt)
 
 
 class ProgressBar:
@@ -55,11 +71,12 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     p = vehicle_params(args)
     check_run_span(args.duration, args.skip, p.sample_time)
     track = make_track(args.track, p, args.duration, args.seed)
-    controller = controller_from_args(name, args, p)
+    controller = with_actuator(controller_from_args(name, args, p), args, p.sample_time)
     start = time.perf_counter()
     run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"))
     elapsed = time.perf_counter() - start
-    info: dict[str, Any] = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description}
+    info: dict[str, Any] = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description,
+                            "actuator": (args.actuator or ActuatorParams()).describe()}
     stats = getattr(controller, "stats", None)
     if callable(stats):  # the LMI-MPC: which path produced each sample's gain
         info["controller_stats"] = stats()
@@ -134,14 +151,35 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_actuator_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--actuator",
+        type=actuator_spec,
+        metavar="SPEC",
+        help="the actuators between controller and vehicle: ideal | lag:FC_HZ[,order=2,zeta=Z,rate=N_PER_S,"
+        "rating=N,delay=SAMPLES,noise=N,seed=S,resolution=N] | typical | file:YAML (lag: resolution 0.1 N, the "
+        "CAN frame's; railmpc_core.actuator) (default: ideal)",
+    )
+
+
+def actuator_spec(text: str) -> ActuatorParams:
+    """argparse type: an actuator spec (railmpc_core.actuator.parse_actuator)."""
+    try:
+        return parse_actuator(text, "--actuator")
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--actuator: ")) from None
+
+
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("predict", help="exact RMS from the discrete Lyapunov equation (random track)")
     add_controller_options(p)
+    add_actuator_option(p)
     add_vehicle_options(p)
     p.set_defaults(func=cmd_predict)
 
     s = subparsers.add_parser("simulate", help="time-domain simulation, RMS with 95 %% confidence intervals")
     add_controller_options(s)
+    add_actuator_option(s)
     add_vehicle_options(s)
     add_run_options(s)
     s.set_defaults(func=cmd_simulate)
@@ -149,6 +187,7 @@ def register(subparsers: Any) -> None:
     d = subparsers.add_parser("compare", help="controllers side by side, predicted and simulated (no ROS)")
     d.add_argument("--controllers", default="passive,skyhook", help="comma-separated list (default: %(default)s)")
     add_controller_options(d, default=None)
+    add_actuator_option(d)
     add_vehicle_options(d)
     add_run_options(d)
     d.set_defaults(func=cmd_compare)
