@@ -13,6 +13,7 @@
   <exec_depend>railmpc_core</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <exec_depend>python3-cantools</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

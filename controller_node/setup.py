@@ -13,7 +13,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    install_requires=["setuptools", "railmpc-core", "numpy", "python-can"],
+    package_data={PACKAGE: ["data/*.dbc"]},
+    install_requires=["setuptools", "railmpc-core", "numpy", "python-can", "cantools"],
     zip_safe=True,
     maintainer="railmpc maintainers",
     maintainer_email="railmpc@example.org",
@@ -23,6 +24,7 @@ setup(
         "console_scripts": [
             "controller = controller_node.node:main",
             "can_actuator_sim = controller_node.can_actuator_sim:main",
+            "can_pty_link = controller_node.pty_can:main",
         ],
         "railmpc.actuator_drivers": [
             "topic = controller_node.drivers.topic:TopicDriver",

@@ -45,6 +45,7 @@ DEPENDENCIES: dict[str, tuple[str, str | None]] = {
     "yaml": ("python3-yaml", "pyyaml"),
     "matplotlib": ("python3-matplotlib", "matplotlib"),
     "can": ("python3-can", "python-can"),
+    "cantools": ("python3-cantools", "cantools"),
     "mcap": ("python3-mcap-pip", "mcap"),
     "mcap_ros2": ("python3-mcap-ros2-support-pip", "mcap-ros2-support"),
 }

@@ -1,26 +1,32 @@
 """A simulated pair of secondary-suspension actuators on a CAN bus, replying like real ones.
 
-It speaks the frame layout of controller_node.can_protocol: it applies the set-points of each valid
-command frame that has ENABLE and not ESTOP (within its own rating), answers every command frame with a
-status frame, sends a status frame every ``status_period`` without commands, and has its own command
-watchdog: when the newest command frame is older than ``command_timeout`` (default 10 ms) it applies
-zero force and sets the TIMEOUT bit, so a controller that dies cannot leave a force applied. A fault can
-be injected (`inject_fault`): FAULT bit, zero force, until cleared. `history` keeps (time, leading,
-trailing) of every change of the applied force, for tests.
+It speaks the frames of controller_node.can_protocol (the DBC) and runs the core's actuator model
+(railmpc_core.actuator: lag, rate limit, rating, delay, load-cell noise; ``--actuator``, default ideal):
 
-Threads: one receives command frames and answers each with a status frame (a garbled frame or a bus
-error is counted in `receive_errors` and skipped); one is the command watchdog and sends the idle status
-frames (it does not rely on the bus's recv timeout, which python-can's serial interface ignores); with
-`on_change`, a third reports the changes, so a slow consumer never holds up the actuator.
+- real time (default): the model steps once per tick (``dt``, 1 ms) with the newest valid set-point and
+  every tick sends a status frame with the measured force and the sequence of the newest command;
+- lock-step (``lockstep=True``): the model steps once per new command frame (an ENABLE frame whose
+  sequence differs from the last one stepped; a re-sent command is answered, not stepped again) and
+  every command frame gets a status frame back; a frame without ENABLE (the controller's safety zero) is
+  answered and is not a sample, so the data do not depend on wall time; idle status every
+  ``status_period``.
 
-    can_actuator_sim --interface socketcan --channel vcan0      # a stand-alone actuator on a real bus
-    can_actuator_sim --interface serial --channel /dev/ttyUSB0 --print-changes   # python-can's serial link
+Reactions, both modes (counted, with the cause in `history` and on ``--print-changes``): FAULT
+(`inject_fault`), ESTOP, a command older than ``command_timeout`` (TIMEOUT bit) and, in real time, a
+garbled frame or a frame without ENABLE switch the actuators off: zero force at once, the model reset. A
+garbled frame is counted in `bad_frames` (in lock-step it is only counted: the sim re-asks). A bus that
+fails to receive is counted in `receive_errors` and the actuator goes on.
+
+    can_actuator_sim --interface serial --channel /dev/pts/N --actuator lag:20    # over a can_pty_link
+    can_actuator_sim --interface socketcan --channel vcan0                        # where SocketCAN exists
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import queue
+import signal
 import struct
 import sys
 import threading
@@ -30,11 +36,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import can
-from railmpc_core.errors import EXIT_FAILED
+import numpy as np
+from railmpc_core.actuator import Actuator, ActuatorParams, parse_actuator
+from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 
 from controller_node.can_protocol import (
     COMMAND_OFFSET,
     DEFAULT_BASE_ID,
+    FORCE_MAX,
     STATUS_OFFSET,
     CanFrameError,
     Status,
@@ -42,11 +51,14 @@ from controller_node.can_protocol import (
     encode_status,
 )
 
+# TypeError: python-can's serial interface on an empty read ("ord() expected a character")
+RECEIVE_ERRORS = (can.CanError, ValueError, struct.error, TypeError, OSError)
+
 
 @dataclass(frozen=True)
 class ForceChange:
-    """A change of the applied force: when (monotonic s), the new set-points (N), why ("command",
-    "timeout", "estop", "fault", "disabled", "bad_frame"), and when the newest command frame came."""
+    """A change of the measured force: when (monotonic s), the new forces (N), why ("command", "timeout",
+    "estop", "fault", "disabled", "bad_frame"), and when the newest command frame came."""
 
     time: float
     leading: float
@@ -56,47 +68,40 @@ class ForceChange:
 
     def line(self) -> str:
         last = "-" if self.last_command is None else f"{self.last_command:.6f}"
-        return f"applied {self.time:.6f} {self.leading:g} {self.trailing:g} {self.cause} {last}"
+        return f"applied {self.time:.6f} {self.leading!r} {self.trailing!r} {self.cause} {last}"
 
 
 class CanActuatorSim:
-    def __init__(
-        self,
-        bus: can.BusABC,
-        base_id: int = DEFAULT_BASE_ID,
-        command_timeout: float = 0.01,
-        status_period: float = 0.01,
-        rating: float = 60e3,
-        on_change: Callable[[ForceChange], None] | None = None,
-    ) -> None:
-        """on_change: called with every change of the applied force, on a reporting thread of its own (a
+    def __init__(self, bus: can.BusABC, base_id: int = DEFAULT_BASE_ID, command_timeout: float = 0.01,
+                 status_period: float = 0.01, actuator: ActuatorParams | None = None, dt: float = 1e-3,
+                 lockstep: bool = False, on_change: Callable[[ForceChange], None] | None = None) -> None:
+        """on_change: called with every change of the measured force, on a reporting thread of its own (a
         slow or failing callback, e.g. a blocked stdout, never holds up the actuator)."""
-        self.bus = bus
-        self.on_change = on_change
+        if not (math.isfinite(command_timeout) and command_timeout > 0):
+            raise ConfigError(f"command timeout {command_timeout!r} s must be finite and positive")
+        self.bus, self.on_change, self.lockstep, self.dt = bus, on_change, lockstep, dt
+        self.model = Actuator(actuator or ActuatorParams(), dt)
+        self.limit = min(self.model.params.rating, FORCE_MAX)  # a set-point beyond the rating is clamped
         self._changes: queue.SimpleQueue[ForceChange] = queue.SimpleQueue()
         self.report_error: BaseException | None = None
         self.command_id, self.status_id = base_id + COMMAND_OFFSET, base_id + STATUS_OFFSET
-        self.command_timeout = command_timeout
-        self.status_period = status_period
-        self.rating = rating
+        self.command_timeout, self.status_period = command_timeout, status_period
         self.lock = threading.Lock()
-        self.applied = (0.0, 0.0)
+        self.applied = (0.0, 0.0)  # the measured force now, N
+        self.target: tuple[float, float] | None = None  # real time: the set-point the ticks follow
         self.sequence = 0
-        self.enabled = False
-        self.estop = False
-        self.fault = False
-        self.timed_out = False
+        self.stepped_sequence: int | None = None  # lock-step: the last command stepped
+        self.enabled = self.estop = self.fault = self.timed_out = False
         self.last_command: float | None = None
-        self.commands = 0
-        self.bad_frames = 0
+        self.commands = self.bad_frames = self.receive_errors = self.samples = self.missed_ticks = 0
         self.history: list[tuple[float, float, float]] = [(time.monotonic(), 0.0, 0.0)]
         self.send_lock = threading.Lock()
         self.last_status = time.monotonic()
         self._stop = threading.Event()
-        self.receive_errors = 0
         self.threads = [
             threading.Thread(target=self._receive, name="can-actuator-sim-rx", daemon=True),
-            threading.Thread(target=self._watch, name="can-actuator-sim-watchdog", daemon=True),
+            threading.Thread(target=self._watch if lockstep else self._tick, name="can-actuator-sim-clock",
+                             daemon=True),
         ]
         if on_change is not None:
             self.threads.append(threading.Thread(target=self._report, name="can-actuator-sim-report", daemon=True))
@@ -115,16 +120,29 @@ class CanActuatorSim:
         with self.lock:
             self.fault = fault
             if fault:
-                self._apply(0.0, 0.0, "fault")
+                self._switch_off("fault")
         self._send_status()
 
-    def _apply(self, leading: float, trailing: float, cause: str) -> None:
-        if (leading, trailing) != self.applied:
-            self.applied = (leading, trailing)
+    # ---- the force -------------------------------------------------------------------------------
+    def _show(self, forces: Any, cause: str) -> None:
+        value = (float(forces[0]), float(forces[1]))
+        if value != self.applied:
+            self.applied = value
             now = time.monotonic()
-            self.history.append((now, leading, trailing))
+            self.history.append((now, *value))
             if self.on_change is not None:
-                self._changes.put(ForceChange(now, leading, trailing, cause, self.last_command))
+                self._changes.put(ForceChange(now, *value, cause, self.last_command))
+
+    def _switch_off(self, cause: str) -> None:
+        """Zero force now, the model reset (caller holds the lock)."""
+        self.target = None
+        self.model.switch_off()
+        self._show((0.0, 0.0), cause)
+
+    def _step(self, setpoint: tuple[float, float], cause: str) -> None:
+        lim = self.limit
+        self._show(self.model.step(np.clip(np.array(setpoint), -lim, lim)), cause)
+        self.samples += 1
 
     def _report(self) -> None:
         assert self.on_change is not None
@@ -151,6 +169,7 @@ class CanActuatorSim:
             except can.CanError:
                 pass
 
+    # ---- command frames --------------------------------------------------------------------------
     def _on_command(self, data: bytes) -> None:
         now = time.monotonic()
         try:
@@ -158,83 +177,144 @@ class CanActuatorSim:
         except CanFrameError:
             with self.lock:
                 self.bad_frames += 1
-                self._apply(0.0, 0.0, "bad_frame")
+                if not self.lockstep:
+                    self._switch_off("bad_frame")
             return
         with self.lock:
             self.commands += 1
-            self.last_command = now
-            self.timed_out = False
+            self.last_command, self.timed_out = now, False
             self.sequence, self.enabled, self.estop = cmd.sequence, cmd.enable, cmd.estop
-            if cmd.enable and not cmd.estop and not self.fault:
-                lim = self.rating
-                self._apply(max(-lim, min(lim, cmd.leading)), max(-lim, min(lim, cmd.trailing)), "command")
-            else:
-                self._apply(0.0, 0.0, "estop" if cmd.estop else ("fault" if self.fault else "disabled"))
+            if cmd.estop or self.fault:
+                self._switch_off("estop" if cmd.estop else "fault")
+            elif not cmd.enable:
+                if not self.lockstep:  # lock-step: the safety zero is not a sample
+                    self._switch_off("disabled")
+            elif not self.lockstep:
+                self.target = (cmd.leading, cmd.trailing)
+            elif cmd.sequence != self.stepped_sequence:
+                self.stepped_sequence = cmd.sequence
+                self._step((cmd.leading, cmd.trailing), "command")
 
     def _receive(self) -> None:
-        """Command frames in, a status frame back for each (the bus's recv timeout only bounds the stop)."""
+        """Command frames in; in lock-step a status frame back for each."""
         while not self._stop.is_set():
             try:
                 msg = self.bus.recv(timeout=0.05)
-            except (can.CanError, ValueError, struct.error):  # a garbled frame on a byte-stream link, or the
-                with self.lock:  # bus failing: no command taken (the watchdog zeroes), counted, go on
+            except RECEIVE_ERRORS:  # a garbled frame on a byte-stream link, or the bus failing: counted
+                with self.lock:
                     self.receive_errors += 1
                 time.sleep(0.0005)  # not a busy loop if the bus stays broken
                 continue
             if msg is not None and msg.arbitration_id == self.command_id and not msg.is_extended_id:
                 self._on_command(bytes(msg.data))
-                self._send_status()
+                if self.lockstep:
+                    self._send_status()
+
+    def _expire(self, now: float) -> bool:
+        """The command watchdog (caller holds the lock): True when the newest command just expired."""
+        armed = self.last_command is not None and not self.timed_out
+        if armed and now - (self.last_command or 0.0) > self.command_timeout:
+            self.timed_out = True
+            self._switch_off("timeout")
+            return True
+        return False
+
+    def _tick(self) -> None:
+        """Real time: every dt the watchdog, one model step with the newest set-point, a status frame."""
+        next_tick = time.monotonic() + self.dt
+        while not self._stop.wait(max(next_tick - time.monotonic(), 0.0)):
+            now = time.monotonic()
+            with self.lock:
+                self._expire(now)
+                if self.target is not None:
+                    self._step(self.target, "command")
+            self._send_status()
+            next_tick += self.dt
+            if now - next_tick > self.dt:  # stalled: skip the ticks that are gone, counted
+                skipped = int((now - next_tick) / self.dt)
+                self.missed_ticks += skipped
+                next_tick += skipped * self.dt
 
     def _watch(self) -> None:
-        """The command watchdog and the idle status frames, on a thread of their own: the watchdog must not
-        depend on how a bus honours recv timeouts (python-can's serial interface ignores them)."""
+        """Lock-step: the command watchdog and the idle status frames, on a thread of their own (python-can's
+        serial interface ignores recv timeouts)."""
         pause = 0.0
         while not self._stop.wait(pause):
             now = time.monotonic()
             with self.lock:
-                armed = self.last_command is not None and not self.timed_out
-                expired = armed and now - (self.last_command or 0.0) > self.command_timeout
-                if expired:
-                    self.timed_out = True
-                    self._apply(0.0, 0.0, "timeout")
+                expired = self._expire(now)
                 idle = now - max(self.last_command or 0.0, self.last_status) >= self.status_period
-                # armed: until the newest command expires; idle: poll within the timeout, so that a first
-                # command is never watched later than command_timeout after it came
-                left = (self.last_command or 0.0) + self.command_timeout - now if armed and not expired else 1.0
+                armed = self.last_command is not None and not self.timed_out
+                left = (self.last_command or 0.0) + self.command_timeout - now if armed else 1.0
             if expired or idle:
                 self._send_status()
             pause = max(min(left + 50e-6, self.status_period, self.command_timeout), 0.0)
 
 
-def main(argv: list[str] | None = None) -> int:
+def positive_seconds(text: str) -> float:
+    """argparse type: a finite, positive number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"'{text}' must be finite and positive (seconds)")
+    return value
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="can_actuator_sim", description=__doc__.split("\n\n")[0] if __doc__ else "")
     parser.add_argument("--interface", default="socketcan", help="python-can interface (default: socketcan)")
     parser.add_argument("--channel", default="vcan0", help="CAN channel (default: vcan0)")
     parser.add_argument("--base-id", type=lambda t: int(t, 0), default=DEFAULT_BASE_ID, help="command frame ID")
-    parser.add_argument("--timeout", type=float, default=0.01, help="command timeout, s (default: 0.01)")
+    parser.add_argument("--timeout", type=positive_seconds, default=0.01, help="command timeout, s (default: 0.01)")
+    parser.add_argument("--actuator", default="ideal", help="actuator model (railmpc_core.actuator spec; default: ideal)",
+                        metavar="SPEC")
+    parser.add_argument("--lockstep", action="store_true", help="step the model once per command frame (lock-step)")
+    parser.add_argument("--dt", type=positive_seconds, default=1e-3, help="sample time, s (default: 0.001)")
     parser.add_argument(
         "--print-changes",
         action="store_true",
-        help="print every change of the applied force: applied TIME LEADING TRAILING CAUSE LAST_COMMAND_TIME "
+        help="print every change of the measured force: applied TIME LEADING TRAILING CAUSE LAST_COMMAND_TIME "
         "(monotonic s, N)",
     )
     args, _ros = parser.parse_known_args(argv)
-    kwargs: dict[str, Any] = {"interface": args.interface, "channel": args.channel}
+    return args
 
-    def show(change: ForceChange) -> None:
-        print(change.line(), flush=True)
 
-    with can.Bus(**kwargs) as bus:
-        sim = CanActuatorSim(bus, args.base_id, args.timeout, on_change=show if args.print_changes else None)
+def open_bus(interface: str, channel: str) -> can.BusABC:
+    """The bus, or ConfigError in one line (no SocketCAN on this machine, no such device, ...)."""
+    try:
+        return can.Bus(interface=interface, channel=channel)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        hint = ""
+        if interface == "socketcan":
+            hint = " (no SocketCAN here? `can_pty_link` joins two pseudo-terminals for --interface serial)"
+        raise ConfigError(f"--interface {interface} --channel {channel}: cannot open the bus: {exc}{hint}") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        actuator = parse_actuator(args.actuator)
+        bus = open_bus(args.interface, args.channel)
+    except ConfigError as exc:
+        print(f"can_actuator_sim: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with bus:
+        sim = CanActuatorSim(bus, args.base_id, args.timeout, actuator=actuator, dt=args.dt, lockstep=args.lockstep,
+                             on_change=(lambda ch: print(ch.line(), flush=True)) if args.print_changes else None)
         if args.print_changes:
-            print(f"ready {args.interface} {args.channel}", flush=True)
+            print(f"ready {args.interface} {args.channel} {actuator.describe()}", flush=True)
         sim.start()
-        try:
-            while all(t.is_alive() for t in sim.threads):
-                time.sleep(0.2)
-        except KeyboardInterrupt:
-            sim.stop()
-            return 0
+        while not stop.wait(0.2) and all(t.is_alive() for t in sim.threads):
+            pass
+        sim.stop()
+    if stop.is_set():
+        return EXIT_OK
     dead = [t.name for t in sim.threads if not t.is_alive()]
     print(f"can_actuator_sim: {', '.join(dead)} stopped ({sim.report_error or 'see above'})", file=sys.stderr)
     return EXIT_FAILED

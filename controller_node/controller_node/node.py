@@ -5,7 +5,9 @@ computes u[k] = controller.step(m[k]) and hands it to the safety layer (railmpc_
 slew, watchdog, latched e-stop), which writes it through the driver named by ``driver`` (entry-point
 group ``railmpc.actuator_drivers``: topic, null, can, or a user's own). A repeated stamp (the lock-step
 sim re-asking) re-sends the cached command; a measurement that breaks the contract (or is off the sample
-grid, or older than the newest) is rejected and counted, and nothing of it reaches the driver.
+grid, or older than the newest) is rejected and counted, and nothing of it reaches the driver. A driver
+that reports what its actuators applied (``reports_measured``: can) has it published on
+/railmpc/actuator/measured, stamped with the command it answers, to close the loop through the sim.
 
 /railmpc/estop (std_msgs/Bool, true) latches zero force; the service ``~/reset_estop`` (std_srvs/Trigger)
 releases it. /diagnostics carries the gain path and its counts, step time, deadline misses, the safety
@@ -21,7 +23,7 @@ from railmpc_core.loop.control import ControlLoop
 from railmpc_core.loop.safety import SafeActuator, SafetyLimits
 from railmpc_core.loop.samples import Rejections, SampleClock
 from railmpc_core.params import load_params
-from railmpc_msgs_py.convert import MessageError, decode_estop, decode_vehicle, encode_diagnostics
+from railmpc_msgs_py.convert import MessageError, decode_estop, decode_vehicle, encode_diagnostics, encode_measured
 from railmpc_msgs_py.params import declare
 from railmpc_msgs_py.runtime import HotLoop, RealtimeTuning, quiet_gc, run_node, spin_in_thread, stop_thread
 from rclpy.executors import Executor
@@ -46,6 +48,10 @@ class ControllerNode(Node):
             self.driver.configure(self, dict(p))
         except DriverError as exc:
             raise ValueError(str(exc)) from None
+        if self.driver.reports_measured:  # what the actuators applied, for a sim with force_source:=measured
+            measured = self.create_publisher(c.JointState, c.ACTUATOR_MEASURED_TOPIC, c.CONTROL_QOS,
+                                             event_callbacks=c.hot_publisher_events())
+            self.driver.measured_sink = lambda stamp, forces: measured.publish(encode_measured(stamp, forces))
         # the controller after the driver: a driver that fails then leaves no LMI solver process behind
         self.controller = build_controller(vehicle, p)
         self.controller.reset()

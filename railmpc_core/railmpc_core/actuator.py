@@ -49,12 +49,11 @@ CAN_RESOLUTION = 0.1  # N per count of the CAN frames (controller_node.can_proto
 
 
 def quantize(value: Vector, resolution: float) -> Vector:
-    """`value` (N) rounded to whole counts of `resolution` N (0: unchanged); count / (1 / resolution), so a
-    0.1 N count decodes as the CAN frame decodes it (n / 10.0)."""
+    """`value` (N) as whole counts of `resolution` N (0: unchanged): round(value / resolution) * resolution,
+    the arithmetic of a CAN frame's scaled signal (cantools with the DBC of controller_node)."""
     if resolution <= 0:
         return value
-    counts = np.round(np.asarray(value, dtype=float) / resolution)
-    return np.asarray(counts / round(1.0 / resolution) if (1.0 / resolution).is_integer() else counts * resolution)
+    return np.asarray(np.round(np.asarray(value, dtype=float) / resolution) * resolution)
 
 
 @dataclass(frozen=True)

@@ -94,6 +94,7 @@ TRACK_TOPIC = "/railmpc/track"
 VEHICLE_TOPIC = "/railmpc/vehicle"
 SUSPENSION_TOPIC = "/railmpc/vehicle/suspension"
 ACTUATOR_TOPIC = "/railmpc/actuator"
+ACTUATOR_MEASURED_TOPIC = "/railmpc/actuator/measured"  # what the actuators did (load cells), for the sim
 STEP_TOPIC = "/railmpc/step"
 ESTOP_TOPIC = "/railmpc/estop"
 CLOCK_TOPIC = "/clock"
@@ -105,6 +106,7 @@ TOPIC_TYPES: dict[str, type] = {
     VEHICLE_TOPIC: JointState,
     SUSPENSION_TOPIC: JointState,
     ACTUATOR_TOPIC: JointState,
+    ACTUATOR_MEASURED_TOPIC: JointState,
     STEP_TOPIC: Header,
     ESTOP_TOPIC: Bool,
     CLOCK_TOPIC: Clock,
@@ -169,6 +171,7 @@ TOPICS: tuple[tuple[str, type, QoSProfile], ...] = (
     (VEHICLE_TOPIC, JointState, CONTROL_QOS),
     (SUSPENSION_TOPIC, JointState, CONTROL_QOS),
     (ACTUATOR_TOPIC, JointState, CONTROL_QOS),
+    (ACTUATOR_MEASURED_TOPIC, JointState, CONTROL_QOS),
     (STEP_TOPIC, Header, STEP_QOS),
     (ESTOP_TOPIC, Bool, ESTOP_QOS),
     (CLOCK_TOPIC, Clock, CLOCK_QOS),

@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
 
 from railmpc_msgs_py.contract import (
+    ACTUATOR_MEASURED_TOPIC,
     ACTUATOR_TOPIC,
     SAFETY_FRAME,
     STEP_TOPIC,
@@ -192,14 +193,20 @@ def decode_suspension(msg: Any, source: str = SUSPENSION_TOPIC) -> SuspensionSta
     )
 
 
-def encode_actuator(stamp_ns: int, forces: Any, safety: bool = False) -> JointState:
+def encode_actuator(stamp_ns: int, forces: Any, safety: bool = False, topic: str = ACTUATOR_TOPIC) -> JointState:
     """A command; ``header.frame_id`` is "" for a controller command, SAFETY_FRAME for a safety zero."""
-    v = _vector(forces, 2, f"encode {ACTUATOR_TOPIC}", "actuator forces")
+    v = _vector(forces, 2, f"encode {topic}", "actuator forces")
     if safety and v.any():
-        raise MessageError(f"encode {ACTUATOR_TOPIC}", "type", f"a safety command must be zero, got {v.tolist()}")
+        raise MessageError(f"encode {topic}", "type", f"a safety command must be zero, got {v.tolist()}")
     msg = _encode_joint_state(stamp_ns, SUSPENSION_JOINTS, effort=v)
     msg.header.frame_id = SAFETY_FRAME if safety else ""
     return msg
+
+
+def encode_measured(stamp_ns: int, forces: Any) -> JointState:
+    """The forces the actuators applied (N, their load cells) over the sample answering the measurement stamped
+    `stamp_ns`, on ACTUATOR_MEASURED_TOPIC: the layout of a command (decode with `decode_actuator`)."""
+    return encode_actuator(stamp_ns, forces, topic=ACTUATOR_MEASURED_TOPIC)
 
 
 def decode_actuator(msg: Any, source: str = ACTUATOR_TOPIC) -> ForceCommand:

@@ -1,7 +1,8 @@
 """sim node: the core's plant side (railmpc_core.loop) on the graph's topics.
 
 At step k it publishes m[k] on /railmpc/vehicle (then /railmpc/step with the run's descriptor, /clock,
-/railmpc/vehicle/suspension) and advances with the command answering m[k] and the track sample w[k]:
+/railmpc/vehicle/suspension) and advances with the force answering m[k] (``force_source``: the command
+on /railmpc/actuator, or the actuators' measured force on /railmpc/actuator/measured) and w[k]:
 the arithmetic of `railmpc simulate --engine step`, so a lock-step run equals it to the bit. The rules
 (lock-step handshake, real-time ticks, timeouts, late and stale inputs, faults) are the core's
 `LockstepStepper` and `RealtimeTicker`; this node decodes, calls them, publishes what they return, and
@@ -56,8 +57,10 @@ class SimNode(Node):
         self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         vehicle = load_params(p["vehicle_params"] or None)
         source = f"node '{NODE_NAME}' parameter 'duration'"
+        # the forces applied: the controller's commands, or what the actuators measured (hardware in the loop)
+        self.force_topic = c.ACTUATOR_TOPIC if p["force_source"] == "command" else c.ACTUATOR_MEASURED_TOPIC
         self.plant = PlantRun.for_vehicle(
-            vehicle, p["duration"], self.mode, time.monotonic, source, c.ACTUATOR_TOPIC, c.TRACK_TOPIC
+            vehicle, p["duration"], self.mode, time.monotonic, source, self.force_topic, c.TRACK_TOPIC
         )
         self.stepper: LockstepStepper | RealtimeTicker
         if self.mode == "lockstep":
@@ -80,7 +83,7 @@ class SimNode(Node):
         events = c.hot_subscription_events()
         self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS,
                                             event_callbacks=events)
-        self.sub_cmd = self.hot.subscribe(c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS,
+        self.sub_cmd = self.hot.subscribe(c.JointState, self.force_topic, self.on_command, c.CONTROL_QOS,
                                           event_callbacks=events)
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.get_logger().info(f"{self.mode}: {self.plant.n} steps of {self.plant.clock.dt_ns} ns")
@@ -107,7 +110,7 @@ class SimNode(Node):
         now = time.monotonic()
         with self.lock:
             try:
-                cmd = m.decode_actuator(msg)
+                cmd = m.decode_actuator(msg, self.force_topic)
                 self.publish(self.stepper.on_command(cmd.stamp_ns, cmd.forces, cmd.safety, now))
             except m.MessageError as err:
                 self.rejections.note(err)

@@ -9,9 +9,18 @@ from railmpc_msgs_py.params import ParamSpec
 from railmpc_msgs_py.runtime import AFFINITY_PARAM, CPU_LATENCY_PARAM, PRIORITY_PARAM
 
 LOCKSTEP, REALTIME = LockstepTimeouts(), RealtimeLimits()
+FORCE_SOURCES = ("command", "measured")
 PARAMS = (
     ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
     ParamSpec("mode", "lockstep", "lockstep (deterministic) or realtime (1 kHz wall clock)", True, choices=MODES),
+    ParamSpec(
+        "force_source",
+        "command",
+        "the force applied to the vehicle: command (/railmpc/actuator, an ideal actuator) or measured "
+        "(/railmpc/actuator/measured, what the actuators applied)",
+        read_only=True,
+        choices=FORCE_SOURCES,
+    ),
     ParamSpec("duration", 2.0, "run length, s (the track node follows it)", read_only=True, low=0.001, high=1e5),
     ParamSpec(
         "command_timeout",

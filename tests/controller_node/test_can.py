@@ -47,9 +47,11 @@ def test_frame_layout_round_trip() -> None:
     c = Command(1234.5, -65432.1, 250, True, False)
     data = encode_command(c)
     assert len(data) == 8 and data[6] == 250 and data[7] == 0x01
-    assert int.from_bytes(data[0:3], "little", signed=True) == 12345
-    assert decode_command(data) == c
-    s = Status(-0.1, 838860.7, 7, True, True, False, True)
+    assert int.from_bytes(data[0:3], "little", signed=True) == 12345  # the layout by hand: int24, 0.1 N per bit
+    assert int.from_bytes(data[3:6], "little", signed=True) == -654321
+    # a DBC signal decodes as raw * scale: what railmpc_core.actuator.quantize gives for the same resolution
+    assert decode_command(data) == Command(12345 * 0.1, -654321 * 0.1, 250, True, False)
+    s = Status(-0.1, 8388607 * 0.1, 7, True, True, False, True)
     assert decode_status(encode_status(s)) == s
     assert decode_status(encode_status(s)).fault
 
@@ -64,9 +66,9 @@ def test_bad_command_frames_are_rejected(data: bytes, match: str) -> None:
 
 
 def test_out_of_range_set_point_is_refused() -> None:
-    with pytest.raises(CanFrameError, match="leading set-point"):
+    with pytest.raises(CanFrameError, match="LeadingSetpoint"):
         encode_command(Command(FORCE_MAX * 2, 0.0, 0, True, False))
-    with pytest.raises(CanFrameError, match="trailing set-point"):
+    with pytest.raises(CanFrameError, match="TrailingSetpoint"):
         encode_command(Command(0.0, float("nan"), 0, True, False))
 
 

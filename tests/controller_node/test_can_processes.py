@@ -11,8 +11,9 @@ import threading
 import time
 from pathlib import Path
 
+from controller_node.pty_can import PtyCanLink
+
 from railmpc_msgs_py import contract as c
-from tests.controller_node.pty_can import PtyCanLink
 from tests.controller_node.test_controller_node import SensorStream
 from tests.railmpc_bringup.graph import WS, Graph, Probe, next_domain, ros_env, wait_for
 

@@ -74,8 +74,8 @@ def test_load_cell_noise_is_seeded_and_has_its_rms():
 
 def test_the_resolution_is_that_of_the_can_frame():
     y = steps("lag:20", np.random.default_rng(2).normal(scale=1e4, size=(100, 2)))
-    counts = np.round(y * 10)
-    assert np.array_equal(y, counts / 10.0)  # what controller_node.can_protocol decodes: n / 10.0
+    counts = np.round(y / 0.1)
+    assert np.array_equal(y, counts * 0.1)  # what a CAN frame's 0.1 N signal decodes to: raw * scale
     assert np.array_equal(quantize(np.array([0.04, 0.06, -0.16]), 0.1), np.array([0.0, 0.1, -0.2]))
 
 

@@ -16,6 +16,12 @@ Life cycle (called by the controller node, in this order)::
 `write_forces` is called from the control loop and from the safety layer's watchdog thread, never
 concurrently (the safety layer holds a lock). `status()` reports health for /diagnostics.
 
+Closing the loop: a driver whose actuators report the force they applied sets ``reports_measured = True``
+and calls ``self.report_measured(stamp_ns, forces)`` (any thread) with the stamp of the command the
+reading answers; the controller node publishes it on /railmpc/actuator/measured, where a sim with
+``force_source:=measured`` applies it to the vehicle. ``drives_sim = True`` marks a driver whose
+commands the sim applies itself (`topic`). A driver with neither has nothing to close the loop with.
+
 A user's own driver lives in the user's own package and is found by name (parameter ``driver``)::
 
     # setup.py of my_rig_driver
@@ -25,6 +31,7 @@ A user's own driver lives in the user's own package and is found by name (parame
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from typing import Any
@@ -53,6 +60,9 @@ class ActuatorDriver(ABC):
     """Base class of actuator drivers (see the module docstring for the life cycle)."""
 
     name: str = "driver"
+    reports_measured: bool = False  # calls report_measured with what the actuators applied
+    drives_sim: bool = False  # its commands reach the sim on /railmpc/actuator
+    measured_sink: Callable[[int, Vector], None] | None = None
 
     def configure(self, node: Any, params: dict[str, Any]) -> None:  # noqa: B027 - optional hook
         """Read settings (`params`: the controller node's parameters; `node` to declare more)."""
@@ -76,6 +86,11 @@ class ActuatorDriver(ABC):
 
     def status(self) -> DriverStatus:
         return DriverStatus()
+
+    def report_measured(self, stamp_ns: int, forces: Vector) -> None:
+        """The actuators applied `forces` [leading, trailing] (N) for the command stamped `stamp_ns`."""
+        if self.measured_sink is not None:
+            self.measured_sink(stamp_ns, forces)
 
 
 def available_drivers() -> dict[str, Any]:

@@ -1,7 +1,10 @@
-"""The `can` driver: force set-points to the actuators over CAN (python-can), frame layout in
-controller_node.can_protocol. Every write sends one command frame; status frames from the actuators
-are received on python-can's notifier thread and reported by `status()`: a FAULT bit, an actuator-side
-TIMEOUT, or no status frame within ``can_status_timeout`` while active is a fault.
+"""The `can` driver: force set-points to the actuators over CAN (python-can), frames as in
+controller_node.can_protocol (the DBC). Every write sends one command frame: a new command gets the next
+sequence number, a re-sent one (the lock-step sim re-asked for a step) its old number, a safety zero a
+frame without ENABLE. Status frames are received on python-can's notifier thread: the measured forces
+they carry go to `report_measured`, stamped with the command their sequence echoes (in lock-step once
+per command and again after a re-send; in real time every status frame), and `status()` reports a FAULT
+bit, an actuator-side TIMEOUT, or no status frame within ``can_status_timeout`` while active as a fault.
 
 Parameters (declared on the controller node when this driver is chosen): ``can_interface`` (python-can
 interface: socketcan, virtual, pcan, ...), ``can_channel``, ``can_bitrate``, ``can_base_id``,
@@ -16,6 +19,7 @@ import time
 from typing import Any
 
 import can
+import numpy as np
 from railmpc_core.arrays import Vector
 from railmpc_msgs_py.params import ParamSpec, declare
 
@@ -45,13 +49,14 @@ PARAMS = (
 
 class CanDriver(ActuatorDriver):
     name = "can"
+    reports_measured = True
 
     def __init__(self) -> None:
         self.bus: can.BusABC | None = None
         self.notifier: can.Notifier | None = None
         self.settings: dict[str, Any] = {}
         self.lock = threading.Lock()
-        self.sequence = 0
+        self.sequence = 0xFF  # the last sequence number sent: the first frame carries 0
         self.enabled = False
         self.estop = False
         self.sent = 0
@@ -61,12 +66,19 @@ class CanDriver(ActuatorDriver):
         self.last_status: Status | None = None
         self.last_status_time: float | None = None
         self.activated_at: float | None = None
+        self.lockstep = True
+        self.stamps: dict[int, int] = {}  # sequence -> stamp of the command it carried
+        self.last_stamp: int | None = None
+        self.forwarded: int | None = None  # the sequence whose measurement went out last
+        self.resent = False
+        self.measured = 0
 
     def configure(self, node: Any, params: dict[str, Any]) -> None:
         values = {s.name: params.get(s.name, s.default) for s in PARAMS}
         if node is not None:
             values.update(declare(node, PARAMS))
         self.settings = values
+        self.lockstep = params.get("mode", "lockstep") == "lockstep"
         kwargs: dict[str, Any] = {"interface": values["can_interface"], "channel": values["can_channel"]}
         if values["can_interface"] != "virtual":
             kwargs["bitrate"] = int(values["can_bitrate"])
@@ -95,25 +107,42 @@ class CanDriver(ActuatorDriver):
             self.last_status = status
             self.last_status_time = time.monotonic()
             self.status_frames += 1
+            stamp = self.stamps.get(status.sequence, -1)
+            forward = stamp >= 0 and (not self.lockstep or status.sequence != self.forwarded or self.resent)
+            if forward:
+                self.forwarded, self.resent = status.sequence, False
+                self.measured += 1
+        if forward:
+            self.report_measured(stamp, np.array([status.leading, status.trailing]))
 
-    def _send(self, leading: float, trailing: float) -> None:
+    def _send(self, leading: float, trailing: float, stamp_ns: int = -1, enable: bool | None = None) -> None:
         if self.bus is None:
             raise DriverError("can driver: write before configure")
-        frame = encode_command(Command(leading, trailing, self.sequence, self.enabled, self.estop))
+        repeat = stamp_ns >= 0 and stamp_ns == self.last_stamp
+        with self.lock:
+            if repeat:
+                self.resent = True
+            else:
+                self.sequence = (self.sequence + 1) & 0xFF
+                self.stamps[self.sequence] = stamp_ns
+                if stamp_ns >= 0:
+                    self.last_stamp = stamp_ns
+        on = self.enabled if enable is None else enable
+        frame = encode_command(Command(leading, trailing, self.sequence, on, self.estop))
         try:
             self.bus.send(can.Message(arbitration_id=self.command_id, data=frame, is_extended_id=False))
             self.sent += 1
         except can.CanError:
             self.send_errors += 1
-        self.sequence = (self.sequence + 1) & 0xFF
 
     def activate(self) -> None:
         self.enabled, self.estop = True, False
         self.activated_at = time.monotonic()
-        self._send(0.0, 0.0)
+        self._send(0.0, 0.0, enable=False)  # announces the controller; zero force, not a sample
 
     def write_forces(self, stamp_ns: int, forces: Vector) -> None:
-        self._send(float(forces[0]), float(forces[1]))  # ESTOP stays set in every frame until release_estop
+        # ESTOP stays set in every frame until release_estop; a safety zero (stamp < 0) goes without ENABLE
+        self._send(float(forces[0]), float(forces[1]), stamp_ns, None if stamp_ns >= 0 else False)
 
     def release_estop(self) -> None:
         self.estop = False
@@ -150,6 +179,7 @@ class CanDriver(ActuatorDriver):
             "send_errors": self.send_errors,
             "status_frames": self.status_frames,
             "bad_frames": self.bad_frames,
+            "measured": self.measured,
         }
         if s is not None:
             values.update(applied_leading=s.leading, applied_trailing=s.trailing, sequence_echo=s.sequence)

@@ -17,6 +17,7 @@ from railmpc_msgs_py import contract as c
 
 class TopicDriver(ActuatorDriver):
     name = "topic"
+    drives_sim = True
 
     def __init__(self) -> None:
         self.pub: Any = None

@@ -2,7 +2,8 @@
 pseudo-terminals joined back to back (what ``socat pty pty`` does), for where there is no vcan.
 
 Each end is a real python-can bus (``can.Bus(interface="serial", channel=link.a)``) in any process; the
-bytes each end writes reach the other end unchanged. The joining thread lives in the test process."""
+bytes each end writes reach the other end unchanged. The joining thread lives in the process that made
+the link (`railmpc up --hil` holds one; ``can_pty_link`` is the stand-alone tool)."""
 
 from __future__ import annotations
 
@@ -46,3 +47,23 @@ class PtyCanLink:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`can_pty_link`: join two pseudo-terminals, print their names (one line: END_A END_B), until SIGINT/SIGTERM.
+
+    Each end is a python-can ``serial`` channel: ``-p can_interface:=serial -p can_channel:=END_A`` for the
+    controller, ``can_actuator_sim --interface serial --channel END_B`` for the actuators."""
+    import signal
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with PtyCanLink() as link:
+        print(f"{link.a} {link.b}", flush=True)
+        stop.wait()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
