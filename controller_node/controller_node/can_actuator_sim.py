@@ -268,8 +268,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--channel", default="vcan0", help="CAN channel (default: vcan0)")
     parser.add_argument("--base-id", type=lambda t: int(t, 0), default=DEFAULT_BASE_ID, help="command frame ID")
     parser.add_argument("--timeout", type=positive_seconds, default=0.01, help="command timeout, s (default: 0.01)")
-    parser.add_argument("--actuator", default="ideal", help="actuator model (railmpc_core.actuator spec; default: ideal)",
-                        metavar="SPEC")
+    parser.add_argument("--actuator", default="ideal", metavar="SPEC",
+                        help="actuator model (railmpc_core.actuator spec; default: ideal)")
     parser.add_argument("--lockstep", action="store_true", help="step the model once per command frame (lock-step)")
     parser.add_argument("--dt", type=positive_seconds, default=1e-3, help="sample time, s (default: 0.001)")
     parser.add_argument(

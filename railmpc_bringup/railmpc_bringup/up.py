@@ -1,6 +1,7 @@
 """`railmpc up`: run the node graph on this machine as separate processes and summarise the run.
 
     railmpc up --controller passive|skyhook|mpc --mode lockstep|realtime --duration S --seed N
+               [--driver NAME [--hil --actuator SPEC]]
                [--track SPEC] [--params FILE] [--ros-params YAML] [--param NODE:NAME=VALUE ...]
                [--skip S] [--domain-id ID] [--json]
 
@@ -50,6 +51,8 @@ from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 from railmpc_core.graph import MODES
 from railmpc_core.report import DEFAULT_SKIP
 
+from railmpc_bringup.hil import add_driver_arguments, plan_wiring, start_actuator
+from railmpc_bringup.hil import close as close_wiring
 from railmpc_bringup.params_yaml import check_params_file, parse_overrides, spec_table
 
 NODES = (("controller_node", "controller"), ("track_node", "track"), ("sim_node", "sim"))
@@ -133,7 +136,8 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
     if args.mode == "realtime":
         for name in ("sim", "controller", "track"):
             per_node[name]["realtime_priority"] = args.realtime_priority
-    values = {**common, **per_node[node], **parse_overrides(args.param or [], spec_table())[node]}
+    wired = args.wiring.params.get(node, {}) if getattr(args, "wiring", None) else {}  # railmpc_bringup.hil
+    values = {**common, **per_node[node], **wired, **parse_overrides(args.param or [], spec_table())[node]}
     out = ["--ros-args", "--params-file", str(ros_params)]
     for key, value in values.items():
         out += ["-p", f"{key}:={_ros_value(value)}"]
@@ -288,6 +292,9 @@ def plan_run(args: argparse.Namespace) -> RunPlan:
     dt = load_params(args.params).sample_time
     skip = select_skip(args.skip, args.duration, dt)
     exes = {node: executable(ws, pkg, node) for pkg, node in NODES}
+    args.wiring = plan_wiring(args)
+    if args.hil:
+        exes["actuator"] = executable(ws, "controller_node", "can_actuator_sim")
     return RunPlan(ws, ros_params, domain_id, dt, skip, n_samples(args.duration, dt), exes)
 
 
@@ -341,13 +348,17 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
     recording: dict[str, Any] | None = None
     try:
         listener = DiagnosticsListener(plan.domain_id)
+        if args.hil:  # the actuator simulator first, on the far end of the CAN link
+            procs["actuator"] = start_actuator(args.wiring, plan.exes["actuator"], env, run_dir)
         for _, node in NODES:
             procs[node] = start_node(args, plan, node, env, run_dir)
         wait_for_sim(procs, args.timeout if args.timeout is not None else 60.0 + 20.0 * args.duration, run_dir)
         t_done = time.monotonic()
-        listener.wait_fresh([n for n in procs if n != "sim" and procs[n].poll() is None], t_done, timeout=3.0)
+        ros_nodes = [n for _, n in NODES if n != "sim" and procs[n].poll() is None]
+        listener.wait_fresh(ros_nodes, t_done, timeout=3.0)
     finally:
         codes = {node: stop(proc) for node, proc in reversed(list(procs.items()))}
+        close_wiring(args.wiring)
         try:
             if recorder is not None:  # last: after every node has stopped publishing
                 recording = recorder.stop().to_json()
@@ -425,7 +436,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--ros-params", metavar="YAML", help="node parameter file (default: ros2_ws/params/railmpc.yaml)"
     )
-    parser.add_argument("--driver", default="topic", help="actuator driver of the controller (default: topic)")
+    add_driver_arguments(parser)
     parser.add_argument(
         "--domain-id",
         type=int_in(0, DOMAIN_ID_MAX),

@@ -21,6 +21,7 @@ sim:
   ros__parameters:
     vehicle_params: ""  # vehicle parameter YAML (empty: the core's shipped set). read-only.
     mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock). read-only.
+    force_source: "command"  # the force applied to the vehicle: command (/railmpc/actuator, an ideal actuator) or measured (/railmpc/actuator/measured, what the actuators applied). read-only.
     duration: 2.0  # run length, s (the track node follows it) [0.001, 100000.0]. read-only.
     command_timeout: 0.01  # realtime: zero force when the newest command is older than this, s [0.001, 1.0].
     track_hold: 100  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.

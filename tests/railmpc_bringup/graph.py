@@ -177,8 +177,11 @@ def railmpc_up(*args: str, domain: int, run_dir: Path, timeout: float = 120.0) -
     return json.loads(done.stdout)
 
 
-def core_run(controller: str, duration: float, seed: int, track: str = "random") -> Any:
-    """The core's step simulation of the same run (what the lock-step graph must equal to the bit)."""
+def core_run(controller: str, duration: float, seed: int, track: str = "random", actuator: str | None = None) -> Any:
+    """The core's step simulation of the same run (what the lock-step graph must equal to the bit), behind the
+    actuators of `actuator` (a railmpc_core.actuator spec) when given: `railmpc simulate --actuator`."""
+    from railmpc_core.actuated import Actuated
+    from railmpc_core.actuator import parse_actuator
     from railmpc_core.controllers.factory import make_controller
     from railmpc_core.params import load_params
     from railmpc_core.simulate import simulate
@@ -186,7 +189,9 @@ def core_run(controller: str, duration: float, seed: int, track: str = "random")
     from railmpc_core.vehicle import discrete_model
 
     p = load_params()
-    ctrl = make_controller(controller, p)  # default options = the nodes' default parameters
+    ctrl: Any = make_controller(controller, p)  # default options = the nodes' default parameters
+    if actuator is not None:
+        ctrl = Actuated(ctrl, parse_actuator(actuator), p.sample_time)
     return simulate(ctrl, discrete_model(p), make_track(track, p, duration, seed), "step")
 
 

@@ -55,14 +55,14 @@ def test_a_node_that_fails_ends_the_run_at_once(tmp_path: Path) -> None:
     domain = next_domain()
     t0 = time.monotonic()
     done = subprocess.run(
-        [str(VENV / "bin" / "railmpc"), "up", "--driver", "nope", "--duration", "60", "--domain-id", str(domain),
-         "--run-dir", str(tmp_path), "--json"],
+        [str(VENV / "bin" / "railmpc"), "up", "--driver", "can", "--param", "controller:can_interface=socketcan",
+         "--duration", "60", "--domain-id", str(domain), "--run-dir", str(tmp_path), "--json"],
         env=ros_env(domain), capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert done.returncode == 1 and time.monotonic() - t0 < 45.0
     out = json.loads(done.stdout)
     assert out["exit_codes"]["controller"] == 2 and out["steps"] < 60000
-    assert "no actuator driver 'nope'" in (tmp_path / "controller.log").read_text()
+    assert "can driver: cannot open" in (tmp_path / "controller.log").read_text()  # this machine has no SocketCAN
     assert "controller exited early" in done.stderr
 
 

@@ -69,6 +69,7 @@ class CanDriver(ActuatorDriver):
         self.lockstep = True
         self.stamps: dict[int, int] = {}  # sequence -> stamp of the command it carried
         self.last_stamp: int | None = None
+        self.command_sequence = 0  # the sequence number of the newest command (not a safety zero)
         self.forwarded: int | None = None  # the sequence whose measurement went out last
         self.resent = False
         self.measured = 0
@@ -118,17 +119,17 @@ class CanDriver(ActuatorDriver):
     def _send(self, leading: float, trailing: float, stamp_ns: int = -1, enable: bool | None = None) -> None:
         if self.bus is None:
             raise DriverError("can driver: write before configure")
-        repeat = stamp_ns >= 0 and stamp_ns == self.last_stamp
         with self.lock:
-            if repeat:
+            if stamp_ns >= 0 and stamp_ns == self.last_stamp:  # a re-send: the number of that command again
                 self.resent = True
+                sequence = self.command_sequence
             else:
-                self.sequence = (self.sequence + 1) & 0xFF
-                self.stamps[self.sequence] = stamp_ns
+                sequence = self.sequence = (self.sequence + 1) & 0xFF
+                self.stamps[sequence] = stamp_ns
                 if stamp_ns >= 0:
-                    self.last_stamp = stamp_ns
+                    self.last_stamp, self.command_sequence = stamp_ns, sequence
         on = self.enabled if enable is None else enable
-        frame = encode_command(Command(leading, trailing, self.sequence, on, self.estop))
+        frame = encode_command(Command(leading, trailing, sequence, on, self.estop))
         try:
             self.bus.send(can.Message(arbitration_id=self.command_id, data=frame, is_extended_id=False))
             self.sent += 1

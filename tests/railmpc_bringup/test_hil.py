@@ -1,0 +1,67 @@
+"""Hardware in the loop over CAN across processes (`railmpc up --driver can --hil --actuator SPEC`): sim,
+controller, CAN link, actuator simulator, and the measured force back into the sim. In lock-step it equals
+`railmpc simulate --actuator SPEC --engine step` to the bit; a driver that cannot close the loop is refused."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from railmpc_core.report import rms_of_run
+
+from tests.railmpc_bringup.graph import VENV, core_run, load_sim_run, next_domain, railmpc_up, ros_env
+
+DURATION, SEED = 2.0, 5
+
+
+RUNS = [("skyhook", "lag:20"), ("mpc", "lag:20"), ("passive", "lag:10,delay=2")]
+
+
+@pytest.mark.parametrize("controller, actuator", RUNS)
+def test_lockstep_hil_over_can_equals_simulate_with_the_actuator(controller: str, actuator: str,
+                                                                 tmp_path: Path) -> None:
+    out = railmpc_up(
+        "--controller", controller, "--driver", "can", "--hil", "--actuator", actuator, "--duration", str(DURATION),
+        "--seed", str(SEED), domain=next_domain(), run_dir=tmp_path,
+    )  # fmt: skip
+    core = core_run(controller, DURATION, SEED, actuator=actuator)  # the reference: the core's step engine
+    run = load_sim_run(tmp_path)
+    assert out["steps"] == out["steps_expected"] == 2000, out["exit_codes"]
+    assert all(code == 0 for code in out["exit_codes"].values()), out["exit_codes"]
+    assert np.array_equal(run["forces"], core.forces), "the sim applied other forces than the actuator model"
+    assert np.array_equal(run["measurements"], core.measurements)
+    assert out["rms"] == rms_of_run(core.controller, core.measurements, core.forces).to_json()
+    assert out["diagnostics"]["controller"]["driver_measured"] >= 2000  # one per step, more after re-sends
+    assert out["diagnostics"]["controller"]["driver_bad_frames"] == 0
+
+
+def test_the_actuator_changes_the_run():
+    """The graph above is not equal to simulate merely because the actuator does nothing."""
+    ideal, lagged = (core_run("skyhook", DURATION, SEED, actuator=a).forces for a in ("ideal", "lag:20"))
+    assert np.abs(ideal - lagged).max() > 100.0  # N
+
+
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--driver", "null"], "--driver null: it reports no measured forces and drives no sim"),
+        (["--driver", "nope"], "--driver nope: no such actuator driver"),
+        (["--driver", "topic", "--hil"], "--hil runs the CAN actuator simulator: it needs --driver can"),
+        (["--driver", "can", "--actuator", "lag:20"], "--actuator models the actuators of --hil"),
+        (["--driver", "can", "--hil", "--actuator", "lag:0"], "bandwidth 0.0 Hz"),
+    ],
+)
+def test_a_loop_that_cannot_close_is_refused_in_one_line_at_once(options: list[str], message: str,
+                                                                 tmp_path: Path) -> None:
+    domain = next_domain()
+    t0 = time.monotonic()
+    done = subprocess.run(
+        [str(VENV / "bin" / "railmpc"), "up", *options, "--domain-id", str(domain), "--run-dir", str(tmp_path)],
+        env=ros_env(domain), capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2 and time.monotonic() - t0 < 20.0
+    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not (tmp_path / "controller.log").exists()  # nothing started
