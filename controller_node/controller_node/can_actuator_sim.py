@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import queue
 import signal
 import struct
@@ -95,6 +96,7 @@ class CanActuatorSim:
         self.last_command: float | None = None
         self.commands = self.bad_frames = self.receive_errors = self.samples = self.missed_ticks = 0
         self.history: list[tuple[float, float, float]] = [(time.monotonic(), 0.0, 0.0)]
+        self.record: list[tuple[float, int, float, float]] | None = None  # every model step, when kept
         self.send_lock = threading.Lock()
         self.last_status = time.monotonic()
         self._stop = threading.Event()
@@ -141,8 +143,17 @@ class CanActuatorSim:
 
     def _step(self, setpoint: tuple[float, float], cause: str) -> None:
         lim = self.limit
-        self._show(self.model.step(np.clip(np.array(setpoint), -lim, lim)), cause)
+        measured = self.model.step(np.clip(np.array(setpoint), -lim, lim))
+        self._show(measured, cause)
         self.samples += 1
+        if self.record is not None:
+            self.record.append((time.monotonic(), self.sequence, float(measured[0]), float(measured[1])))
+
+    def save_record(self, path: str) -> None:
+        """actuator_run.npz: time_s (monotonic), sequence (of the command stepped), measured (n, 2) N; one row
+        per model step."""
+        rows = np.array(self.record or [], dtype=float).reshape(-1, 4)
+        np.savez(path, time_s=rows[:, 0], sequence=rows[:, 1].astype(int), measured=rows[:, 2:])
 
     def _report(self) -> None:
         assert self.on_change is not None
@@ -272,6 +283,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="actuator model (railmpc_core.actuator spec; default: ideal)")
     parser.add_argument("--lockstep", action="store_true", help="step the model once per command frame (lock-step)")
     parser.add_argument("--dt", type=positive_seconds, default=1e-3, help="sample time, s (default: 0.001)")
+    parser.add_argument("--record", metavar="NPZ", help="at exit, write every model step (time, sequence, measured)")
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="P",
+                        help="SCHED_FIFO priority of the process (default: 0, normal scheduling)")
     parser.add_argument(
         "--print-changes",
         action="store_true",
@@ -301,18 +315,27 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"can_actuator_sim: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.realtime_priority > 0:  # before the threads start: they inherit it
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.realtime_priority))
+        except OSError as exc:
+            print(f"can_actuator_sim: --realtime-priority {args.realtime_priority}: {exc}; normal scheduling",
+                  file=sys.stderr)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     with bus:
         sim = CanActuatorSim(bus, args.base_id, args.timeout, actuator=actuator, dt=args.dt, lockstep=args.lockstep,
                              on_change=(lambda ch: print(ch.line(), flush=True)) if args.print_changes else None)
+        sim.record = [] if args.record else None
         if args.print_changes:
             print(f"ready {args.interface} {args.channel} {actuator.describe()}", flush=True)
         sim.start()
         while not stop.wait(0.2) and all(t.is_alive() for t in sim.threads):
             pass
         sim.stop()
+    if args.record:
+        sim.save_record(args.record)
     if stop.is_set():
         return EXIT_OK
     dead = [t.name for t in sim.threads if not t.is_alive()]

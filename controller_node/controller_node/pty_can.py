@@ -14,7 +14,9 @@ import tty
 
 
 class PtyCanLink:
-    def __init__(self) -> None:
+    def __init__(self, priority: int = 0) -> None:
+        """priority > 0: the joining thread runs SCHED_FIFO at it (where allowed), as the real-time nodes do."""
+        self.priority = priority
         self._ends = [os.openpty() for _ in range(2)]  # (master, slave) each
         for _, slave in self._ends:
             tty.setraw(slave)  # no echo, no line editing: bytes pass as they are
@@ -24,6 +26,11 @@ class PtyCanLink:
         self._thread.start()
 
     def _join(self) -> None:
+        if self.priority > 0:
+            try:
+                os.sched_setscheduler(threading.get_native_id(), os.SCHED_FIFO, os.sched_param(self.priority))
+            except OSError:
+                pass  # normal scheduling
         (ma, _), (mb, _) = self._ends
         other = {ma: mb, mb: ma}
         while not self._stop.is_set():

@@ -17,11 +17,14 @@ command frame and its own command timeout is the sim's lock-step one, so the run
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from railmpc_core.actuator import parse_actuator
 from railmpc_core.errors import ConfigError
 
@@ -36,6 +39,7 @@ class Wiring:
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
     link: Any = None  # controller_node.pty_can.PtyCanLink of --hil
     actuator_args: list[str] = field(default_factory=list)
+    priority: int = 0  # SCHED_FIFO of the link's thread and the actuator simulator (real time)
 
 
 def add_driver_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,23 +87,64 @@ def plan_wiring(args: argparse.Namespace) -> Wiring:
         lockstep = args.mode == "lockstep"
         timeout = LOCKSTEP_ACTUATOR_TIMEOUT if lockstep else REALTIME_ACTUATOR_TIMEOUT
         wiring.actuator_args = ["--interface", "serial", "--actuator", spec, "--timeout", repr(timeout)]
-        wiring.actuator_args += ["--lockstep"] if lockstep else []
+        wiring.actuator_args += ["--lockstep"] if lockstep else ["--realtime-priority", str(args.realtime_priority)]
+        wiring.priority = 0 if lockstep else args.realtime_priority
     return wiring
 
 
 def start_actuator(wiring: Wiring, exe: Path, env: dict[str, str], run_dir: Path) -> subprocess.Popen[bytes]:
-    """The link and `can_actuator_sim` on its far end (log: RUN_DIR/actuator.log); the controller's end
-    goes into the wiring's parameters."""
+    """The link and `can_actuator_sim` on its far end (log: RUN_DIR/actuator.log, every model step:
+    RUN_DIR/actuator_run.npz); the controller's end goes into the wiring's parameters."""
     from controller_node.pty_can import PtyCanLink
 
-    wiring.link = PtyCanLink()
+    wiring.link = PtyCanLink(wiring.priority)
     wiring.params["controller"] = {"can_interface": "serial", "can_channel": wiring.link.a}
     with open(run_dir / "actuator.log", "wb") as log:
-        return subprocess.Popen([str(exe), *wiring.actuator_args, "--channel", wiring.link.b], env=env, stdout=log,
-                                stderr=subprocess.STDOUT, cwd=run_dir)
+        record = ["--record", str(run_dir / "actuator_run.npz")]
+        return subprocess.Popen([str(exe), *wiring.actuator_args, *record, "--channel", wiring.link.b], env=env,
+                                stdout=log, stderr=subprocess.STDOUT, cwd=run_dir)
 
 
 def close(wiring: Wiring) -> None:
     if wiring.link is not None:
         wiring.link.close()
         wiring.link = None
+
+
+MAX_AGE = 50  # actuator steps searched back for the measurement a sim sample applied
+
+
+def compare_forces(run_dir: Path, mode: str) -> dict[str, Any] | None:
+    """What the sim applied against what the actuator simulator measured (RUN_DIR/sim_run.npz, sim_summary.json,
+    actuator_run.npz); None when a file is missing.
+
+    Lock-step: sample k must be the actuator's step k, bit for bit (``equal``). Real time: for sample k the
+    sim decided at the time m[k+1] went out; the newest actuator step before it is i; the sample applied
+    step j <= i whose measurement equals it bit for bit: ``age`` counts samples by i - j (0: the newest
+    measurement), ``unmatched`` those that equal no step within MAX_AGE (the sim's own zero after a command
+    timeout, or a measurement lost)."""
+    files = [run_dir / n for n in ("sim_run.npz", "sim_summary.json", "actuator_run.npz")]
+    if not all(f.exists() for f in files):
+        return None
+    with np.load(files[0]) as sim, np.load(files[2]) as act:
+        forces, publish, t_act, measured = sim["forces"], sim["publish_time_s"], act["time_s"], act["measured"]
+        dt = float(sim["dt"])
+    n = len(forces)
+    if mode == "lockstep":
+        return {"samples": n, "actuator_steps": len(measured), "equal": bool(np.array_equal(measured[:n], forces))}
+    t0 = json.loads(files[1].read_text())["t0_monotonic_s"]
+    decided = t0 + np.append(publish[1:], publish[-1] + dt)
+    newest = np.searchsorted(t_act, decided, side="right") - 1
+    ages: Counter[int] = Counter()
+    unmatched = 0
+    for k in range(n):
+        i = int(newest[k])
+        window = measured[max(i - MAX_AGE, 0) : i + 1]
+        hits = np.flatnonzero((window == forces[k]).all(axis=1))
+        if i < 0 or not hits.size:
+            unmatched += 1
+        else:
+            ages[len(window) - 1 - int(hits[-1])] += 1
+    return {"samples": n, "actuator_steps": len(measured), "newest": ages.get(0, 0),
+            "older": n - unmatched - ages.get(0, 0), "unmatched": unmatched,
+            "age": {str(a): c for a, c in sorted(ages.items())}}

@@ -51,7 +51,7 @@ from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 from railmpc_core.graph import MODES
 from railmpc_core.report import DEFAULT_SKIP
 
-from railmpc_bringup.hil import add_driver_arguments, plan_wiring, start_actuator
+from railmpc_bringup.hil import add_driver_arguments, compare_forces, plan_wiring, start_actuator
 from railmpc_bringup.hil import close as close_wiring
 from railmpc_bringup.params_yaml import check_params_file, parse_overrides, spec_table
 
@@ -367,6 +367,7 @@ def run_up(args: argparse.Namespace) -> dict[str, Any]:
                 listener.close()
     return {
         **collect_summary(args, plan, run_dir, listener.latest),
+        "hil": compare_forces(run_dir, args.mode) if args.hil else None,
         "exit_codes": codes,
         "wall_time_s": time.monotonic() - t_start,
         "run_dir": str(run_dir),

@@ -36,6 +36,7 @@ def test_lockstep_hil_over_can_equals_simulate_with_the_actuator(controller: str
     assert out["rms"] == rms_of_run(core.controller, core.measurements, core.forces).to_json()
     assert out["diagnostics"]["controller"]["driver_measured"] >= 2000  # one per step, more after re-sends
     assert out["diagnostics"]["controller"]["driver_bad_frames"] == 0
+    assert out["hil"] == {"samples": 2000, "actuator_steps": 2000, "equal": True}  # one actuator step per sample
 
 
 def test_the_actuator_changes_the_run():

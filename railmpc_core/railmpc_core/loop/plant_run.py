@@ -151,6 +151,7 @@ class PlantRun:
             "wall_time_s": wall,
             "steps_per_s": (steps - 1) / wall if wall > 0 else 0.0,
             "fault": self.fault,
+            "t0_monotonic_s": float(self.pub_time[0]) if self.published_k >= 0 else None,  # when m[0] went out
             **asdict(self.counters),
             **(extra or {}),
         }
