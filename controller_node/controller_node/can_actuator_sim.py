@@ -39,6 +39,7 @@ from typing import Any
 import can
 import numpy as np
 from railmpc_core.actuator import Actuator, ActuatorParams, parse_actuator
+from railmpc_core.cli.common import ArgumentParser
 from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 
 from controller_node.can_protocol import (
@@ -274,7 +275,7 @@ def positive_seconds(text: str) -> float:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="can_actuator_sim", description=__doc__.split("\n\n")[0] if __doc__ else "")
+    parser = ArgumentParser(prog="can_actuator_sim", description=__doc__.split("\n\n")[0] if __doc__ else "")
     parser.add_argument("--interface", default="socketcan", help="python-can interface (default: socketcan)")
     parser.add_argument("--channel", default="vcan0", help="CAN channel (default: vcan0)")
     parser.add_argument("--base-id", type=lambda t: int(t, 0), default=DEFAULT_BASE_ID, help="command frame ID")

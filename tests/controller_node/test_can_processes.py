@@ -95,3 +95,18 @@ def test_sigkill_of_the_controller_zeroes_the_can_actuator_within_20_ms(tmp_path
     assert t_zero - t_kill <= 0.020 + 0.005, f"zero {1e3 * (t_zero - t_kill):.1f} ms after the SIGKILL"
     applied = [ch for ch in actuator.changes if ch[3] == "command"]
     assert applied and applied[-1][1:3] == (-800.0, -800.0), "ideal skyhook: -80 kN s/m * 0.01 m/s over CAN"
+
+
+def test_sigint_stops_the_actuator_simulator_cleanly_in_both_modes(tmp_path: Path) -> None:
+    for mode in ([], ["--lockstep"]):
+        with PtyCanLink() as link:
+            record = tmp_path / f"actuator{len(mode)}.npz"
+            cmd = [str(ACTUATOR_SIM), "--interface", "serial", "--channel", link.b, "--actuator", "lag:20",
+                   "--record", str(record), "--print-changes", *mode]
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            assert proc.stdout is not None and proc.stdout.readline().startswith("ready serial")
+            time.sleep(0.3)
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=5.0)
+        assert proc.returncode == 0 and "Traceback" not in err, err
+        assert record.exists()  # what it ran is saved on the way out

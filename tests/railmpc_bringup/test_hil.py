@@ -4,6 +4,7 @@ controller, CAN link, actuator simulator, and the measured force back into the s
 
 from __future__ import annotations
 
+import json
 import subprocess
 import time
 from pathlib import Path
@@ -66,3 +67,43 @@ def test_a_loop_that_cannot_close_is_refused_in_one_line_at_once(options: list[s
     assert done.returncode == 2 and time.monotonic() - t0 < 20.0
     assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert not (tmp_path / "controller.log").exists()  # nothing started
+
+
+def pid_of(needle: str) -> int | None:
+    """The process whose command line contains `needle` (a run directory only this test uses)."""
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                if needle in (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode():
+                    return int(proc.name)
+            except OSError:
+                continue
+    return None
+
+
+def test_a_dead_actuator_process_ends_the_run_at_once(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    domain = next_domain()
+    cmd = [str(VENV / "bin" / "railmpc"), "up", "--driver", "can", "--hil", "--actuator", "lag:20", "--duration", "60",
+           "--domain-id", str(domain), "--run-dir", str(tmp_path), "--json"]
+    up = subprocess.Popen(cmd, env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and pid_of(str(tmp_path / "actuator_run.npz")) is None:
+            time.sleep(0.2)
+        pid = pid_of(str(tmp_path / "actuator_run.npz"))
+        assert pid is not None, "the actuator simulator runs"
+        time.sleep(5.0)  # the run is under way
+        os.kill(pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        out, err = up.communicate(timeout=60)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode == 1 and time.monotonic() - t_kill < 20.0
+    assert "actuator exited early" in err
+    summary = json.loads(out)
+    assert summary["exit_codes"]["actuator"] == -9 and summary["steps"] < 60000  # killed: the run stopped short
+
