@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import can
 import cantools
@@ -22,8 +23,11 @@ _CHANNELS = itertools.count()
 DT_NS = 1_000_000
 
 
-def rig_on(lockstep: bool, spec: str = "lag:20") -> Iterator[tuple[CanDriver, CanActuatorSim, list]]:
-    channel = f"railmpc-hil-{next(_CHANNELS)}"
+@contextmanager
+def rig_on(lockstep: bool, spec: str = "lag:20", channel: str = "") -> Iterator[tuple[CanDriver, CanActuatorSim, list]]:
+    """The driver and the actuator simulator (model `spec`) on a virtual bus of their own (or `channel`); the
+    driver's measured forces collect in the list."""
+    channel = channel or f"railmpc-hil-{next(_CHANNELS)}"
     bus = can.Bus(interface="virtual", channel=channel)
     sim = CanActuatorSim(bus, command_timeout=0.05, actuator=parse_actuator(spec), lockstep=lockstep).start()
     driver = CanDriver()
@@ -40,12 +44,14 @@ def rig_on(lockstep: bool, spec: str = "lag:20") -> Iterator[tuple[CanDriver, Ca
 
 @pytest.fixture
 def lockstep_rig() -> Iterator[tuple[CanDriver, CanActuatorSim, list]]:
-    yield from rig_on(lockstep=True)
+    with rig_on(lockstep=True) as rig:
+        yield rig
 
 
 @pytest.fixture
 def realtime_rig() -> Iterator[tuple[CanDriver, CanActuatorSim, list]]:
-    yield from rig_on(lockstep=False, spec="ideal")
+    with rig_on(lockstep=False, spec="ideal") as rig:
+        yield rig
 
 
 def test_lockstep_steps_the_model_once_per_command_and_reports_it_stamped(lockstep_rig) -> None:
@@ -95,7 +101,7 @@ def test_realtime_steps_every_tick_and_each_status_is_a_measurement(realtime_rig
 
 @pytest.mark.parametrize("lockstep", [False, True])
 def test_a_fault_switches_the_actuators_off(lockstep: bool) -> None:
-    for driver, sim, _ in rig_on(lockstep):
+    with rig_on(lockstep) as (driver, sim, _):
         driver.write_forces(0, np.array([4000.0, 4000.0]))
         wait_for(lambda: sim.applied != (0.0, 0.0), 1.0, "force")
         sim.inject_fault()
@@ -128,7 +134,7 @@ def test_the_dbc_decodes_the_frames_on_the_bus() -> None:
     channel = f"railmpc-hil-{next(_CHANNELS)}"
     spy = can.Bus(interface="virtual", channel=channel)
     db = cantools.database.load_file(dbc_path())
-    for driver, _sim, measured in _rig_on_channel(channel):
+    with rig_on(True, "ideal", channel) as (driver, _sim, measured):
         driver.write_forces(0, np.array([1234.5, -987.6]))
         wait_for(lambda: len(measured) == 1, 1.0, "a measurement")
     frames = []
@@ -142,20 +148,6 @@ def test_the_dbc_decodes_the_frames_on_the_bus() -> None:
         "Command", {"LeadingSetpoint": 1234.5, "TrailingSetpoint": -987.6, "Sequence": 3, "Enable": 1, "Estop": 0,
                     "Reserved": 0})
     spy.shutdown()
-
-
-def _rig_on_channel(channel: str) -> Iterator[tuple[CanDriver, CanActuatorSim, list]]:
-    bus = can.Bus(interface="virtual", channel=channel)
-    sim = CanActuatorSim(bus, actuator=parse_actuator("ideal"), lockstep=True).start()
-    driver = CanDriver()
-    driver.configure(None, {"can_interface": "virtual", "can_channel": channel, "mode": "lockstep"})
-    measured: list[tuple[int, np.ndarray]] = []
-    driver.measured_sink = lambda stamp, forces: measured.append((stamp, forces))
-    driver.activate()
-    yield driver, sim, measured
-    driver.deactivate()
-    sim.stop()
-    bus.shutdown()
 
 
 @pytest.mark.parametrize(
