@@ -294,6 +294,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "(monotonic s, N)",
     )
     args, _ros = parser.parse_known_args(argv)
+    assert isinstance(args, argparse.Namespace)
     return args
 
 
