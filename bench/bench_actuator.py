@@ -10,6 +10,10 @@ applies where the certificate holds) behind the ideal actuator and first-order l
   (`railmpc up --driver can --hil --actuator lag:FC`; the ideal actuator: `railmpc up`, the sim applying
   the commands), random track, seed 1, --duration S (default 60) with the first 5 s skipped; each graph
   run equals `railmpc simulate --actuator ... --engine step` to the bit (tests/railmpc_bringup/test_hil.py).
+- the actuator-aware MPC (`--mpc-actuator-aware`: the lag in the design model,
+  railmpc_core.controllers.actuator_aware) behind each lag: predicted, and with --graph simulated offline
+  (`railmpc simulate --mpc-actuator-aware --engine step`, same track and span: the controller node does
+  not offer it).
 Figures: the body accelerations leading / centre / trailing, %g.
 """
 
@@ -53,6 +57,26 @@ def graph(controller: str, actuator: str, duration: float, domain: int) -> dict[
     return out
 
 
+def aware(actuator: str, duration: float, offline: bool) -> dict[str, Any]:
+    """The actuator-aware MPC behind `actuator`: predicted, and simulated offline when asked."""
+    from railmpc_core.actuated import Actuated
+    from railmpc_core.controllers.actuator_aware import actuator_aware_mpc
+    from railmpc_core.controllers.mpc import MpcConfig
+    from railmpc_core.simulate import simulate
+    from railmpc_core.track import make_track
+    from railmpc_core.vehicle import discrete_model
+
+    p, spec = load_params(), parse_actuator(actuator)
+    controller = actuator_aware_mpc(p, MpcConfig(), spec)
+    row: dict[str, Any] = {"controller": "mpc-aware", "actuator": actuator,
+                           "predicted": predict_rms(controller, p, spec).to_json()}
+    if offline:
+        run = simulate(Actuated(controller, spec, p.sample_time), discrete_model(p),
+                       make_track("random", p, duration, 1), "step")
+        row["simulated"] = run.rms(5.0).to_json()
+    return row
+
+
 def cell(rms: dict[str, Any]) -> str:
     acc = rms["acc_pctg"]
     ci = rms.get("ci95", {}).get("acc_pctg")
@@ -81,6 +105,12 @@ def main() -> None:
             if not args.json:
                 measured = f" | {cell(row['graph'])}" if args.graph else ""
                 print(f"| {controller} | {actuator} | {cell(row['predicted'])}{measured} |", flush=True)
+    for actuator in ACTUATORS[1:]:
+        row = aware(actuator, args.duration, args.graph)
+        rows.append(row)
+        if not args.json:
+            measured = f" | {cell(row['simulated'])} (offline)" if args.graph else ""
+            print(f"| mpc, actuator-aware | {actuator} | {cell(row['predicted'])}{measured} |", flush=True)
     if args.json:
         print(json.dumps(rows))
 

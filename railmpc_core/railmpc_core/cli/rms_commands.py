@@ -18,8 +18,11 @@ from railmpc_core.cli.common import (
     finite_float,
     vehicle_params,
 )
+from railmpc_core.controllers.actuator_aware import actuator_aware_mpc
 from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.mpc import mpc_config_from_args
 from railmpc_core.errors import ConfigError
+from railmpc_core.params import VehicleParams
 from railmpc_core.predict import predict_rms
 from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_span
 from railmpc_core.simulate import ENGINES, simulate
@@ -27,9 +30,18 @@ from railmpc_core.track import TRACK_KINDS, make_track
 from railmpc_core.vehicle import discrete_model
 
 
+def designed(name: str, args: argparse.Namespace, p: VehicleParams) -> Controller:
+    """The controller of --controller, or with --mpc-actuator-aware (for mpc) the gain designed for --actuator."""
+    if not (args.mpc_actuator_aware and name == "mpc"):
+        return controller_from_args(name, args, p)
+    if args.actuator is None:
+        raise ConfigError("--mpc-actuator-aware: give the actuators to design for (--actuator lag:FC)")
+    return actuator_aware_mpc(p, mpc_config_from_args(args), args.actuator)
+
+
 def predicted(name: str, args: argparse.Namespace) -> RmsResult:
     p = vehicle_params(args)
-    linear = controller_from_args(name, args, p).linear_form()
+    linear = designed(name, args, p).linear_form()
     if linear is None:
         raise ConfigError(f"--controller {name}: no linear form to analyse")
     actuator = args.actuator
@@ -71,7 +83,7 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     p = vehicle_params(args)
     check_run_span(args.duration, args.skip, p.sample_time)
     track = make_track(args.track, p, args.duration, args.seed)
-    controller = with_actuator(controller_from_args(name, args, p), args, p.sample_time)
+    controller = with_actuator(designed(name, args, p), args, p.sample_time)
     start = time.perf_counter()
     run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"))
     elapsed = time.perf_counter() - start
@@ -159,6 +171,12 @@ def add_actuator_option(parser: argparse.ArgumentParser) -> None:
         help="the actuators between controller and vehicle: ideal | lag:FC_HZ[,order=2,zeta=Z,rate=N_PER_S,"
         "rating=N,delay=SAMPLES,noise=N,seed=S,resolution=N] | typical | file:YAML (lag: resolution 0.1 N, the "
         "CAN frame's; railmpc_core.actuator) (default: ideal)",
+    )
+    parser.add_argument(
+        "--mpc-actuator-aware",
+        action="store_true",
+        help="mpc: the unconstrained LMI-MPC gain designed with the --actuator lag in its model "
+        "(railmpc_core.controllers.actuator_aware)",
     )
 
 
