@@ -107,3 +107,22 @@ def test_a_dead_actuator_process_ends_the_run_at_once(tmp_path: Path) -> None:
     summary = json.loads(out)
     assert summary["exit_codes"]["actuator"] == -9 and summary["steps"] < 60000  # killed: the run stopped short
 
+
+
+def test_in_real_time_the_sim_applies_what_the_actuator_measured(tmp_path: Path) -> None:
+    """Each sample of a real-time HIL run applied one of the actuator simulator's measurements exactly, or zero
+    (the sim's own command timeout); how old that measurement was is reported, not asserted (timing here)."""
+    out = railmpc_up(
+        "--controller", "skyhook", "--mode", "realtime", "--driver", "can", "--hil", "--actuator", "lag:20",
+        "--duration", "3", "--realtime-priority", "20", domain=next_domain(), run_dir=tmp_path,
+    )  # fmt: skip
+    run = load_sim_run(tmp_path)
+    with np.load(tmp_path / "actuator_run.npz") as act:
+        measured = {tuple(row) for row in act["measured"]}
+    applied = [tuple(row) for row in run["forces"]]
+    assert len(applied) == 3000 and len(measured) > 100
+    assert all(row in measured or row == (0.0, 0.0) for row in applied)
+    hil = out["hil"]
+    assert hil["samples"] == 3000 and hil["newest"] + hil["older"] + hil["unmatched"] == 3000
+    zeros = sum(row == (0.0, 0.0) for row in applied)
+    assert hil["unmatched"] <= zeros  # a sample matching no recent step is one of the sim's zeros
