@@ -163,3 +163,31 @@ def test_bad_options_are_one_line(argv: list[str], message: str, capsys: pytest.
         code = exc.code
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+
+
+class BrokenSerialBus(can.BusABC):
+    """Stands in for python-can's serial interface on an empty read, which raises TypeError ("ord() expected
+    a character, but string of length 0 found"): a byte-stream fault that cannot be produced on demand."""
+
+    def __init__(self) -> None:
+        super().__init__(channel="broken")
+        self.reads = 0
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        self.reads += 1
+        if self.reads <= 3:
+            raise TypeError("ord() expected a character, but string of length 0 found")
+        return None, False
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        pass
+
+
+def test_a_byte_stream_error_is_counted_and_the_actuator_goes_on() -> None:
+    bus = BrokenSerialBus()
+    sim = CanActuatorSim(bus, lockstep=True).start()
+    try:
+        wait_for(lambda: bus.reads > 5, 1.0, "reads after the errors")
+        assert sim.receive_errors == 3 and all(t.is_alive() for t in sim.threads)
+    finally:
+        sim.stop()

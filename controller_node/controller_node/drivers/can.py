@@ -86,7 +86,9 @@ class CanDriver(ActuatorDriver):
         try:
             self.bus = can.Bus(**kwargs)
         except (can.CanError, OSError, ValueError, ImportError) as exc:
-            raise DriverError(f"can driver: cannot open {kwargs}: {exc}") from None
+            hint = " (no SocketCAN here? `can_pty_link` gives a link for can_interface serial)" if (
+                values["can_interface"] == "socketcan") else ""
+            raise DriverError(f"can driver: cannot open {kwargs}: {exc}{hint}") from None
         max_force = float(params.get("max_force", 0.0))
         if max_force > FORCE_MAX:
             raise DriverError(
