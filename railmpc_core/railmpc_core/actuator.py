@@ -234,10 +234,9 @@ class Actuator:
     def reset(self) -> None:
         n = self.ad.shape[0]
         self.s: Matrix = np.zeros((N_INPUTS, n))  # lag state per actuator
-        self.force: Vector = np.zeros(N_INPUTS)  # f[k], N
+        self.force: Vector = np.zeros(N_INPUTS)  # f[k], the true force (before the load cell), N
         self.delay_line: list[Vector] = [np.zeros(N_INPUTS) for _ in range(self.params.delay_samples)]
         self.rng = np.random.default_rng(self.params.seed)
-        self.applied: Vector = np.zeros(N_INPUTS)  # the true force of the last step, N
 
     def switch_off(self) -> None:
         """Zero force now and forget the history (the actuator's power stage is off: fault, timeout, e-stop)."""
@@ -256,7 +255,7 @@ class Actuator:
             self.s = self.s @ self.ad.T + np.outer(c, self.bd[:, 0])
             f = self.s @ self.c[0]
         f = self._limit(f)
-        self.force = self.applied = f
+        self.force = f
         measured = f + p.noise_rms * self.rng.standard_normal(N_INPUTS) if p.noise_rms > 0 else f
         return quantize(measured, p.resolution)
 
