@@ -1,13 +1,11 @@
 """sim node: the core's plant side (railmpc_core.loop) on the graph's topics.
 
-At step k it publishes m[k] on /railmpc/vehicle (then /railmpc/step with the run's descriptor, /clock,
-/railmpc/vehicle/suspension) and advances with the command answering m[k] and the track sample w[k]:
-the arithmetic of `railmpc simulate --engine step`, so a lock-step run equals it to the bit. The rules
-(handshake, ticks, timeouts, late and stale inputs, faults; the actuator's own defences: pinned command
-writer, rating, slew, e-stop) are the core's; this node decodes, calls them, publishes what they return,
-and asks the OS for what a 1 kHz loop needs (RealtimeTuning). At the end it writes sim_run.npz and
-sim_summary.json into ``output_dir``, logs one line with the counts, and exits 0 after a complete run,
-1 when it stopped with a fault or never connected.
+Step k publishes m[k] on /railmpc/vehicle (then /railmpc/step with the run's descriptor, /clock,
+/railmpc/vehicle/suspension) and advances with the force answering m[k] (``force_source``: the command on
+/railmpc/actuator, or the measured force on /railmpc/actuator/measured) and w[k], as `railmpc simulate
+--engine step` does. The rules (handshake, ticks, timeouts, late inputs, faults, the actuator's own
+defences) are the core's; this node decodes, calls them and publishes what they return. At the end it
+writes sim_run.npz and sim_summary.json into ``output_dir``, logs one line, and exits 0 (complete) or 1.
 """
 
 from __future__ import annotations
@@ -58,7 +56,9 @@ class SimNode(Node):
         vehicle = load_params(p["vehicle_params"] or None)
         source = f"node '{NODE_NAME}' parameter 'duration'"
         rating = ActuatorRating(p["actuator_max_force"], p["actuator_slew_rate"])  # the actuator's own
-        self.plant = PlantRun.for_vehicle(vehicle, p["duration"], self.mode, time.monotonic, source, c.ACTUATOR_TOPIC,
+        # the forces applied: the controller's commands, or what the actuators measured (hardware in the loop)
+        self.force_topic = c.ACTUATOR_TOPIC if p["force_source"] == "command" else c.ACTUATOR_MEASURED_TOPIC
+        self.plant = PlantRun.for_vehicle(vehicle, p["duration"], self.mode, time.monotonic, source, self.force_topic,
                                           c.TRACK_TOPIC, rating)
         self.stepper: LockstepStepper | RealtimeTicker
         if self.mode == "lockstep":
@@ -77,7 +77,7 @@ class SimNode(Node):
         self.start_gate = SubscriberGate(awaited, settle=awaited[0][1] > 1 or awaited[1][1] > 0)  # m[0] waits for them
         self.hot = HotLoop.beside(self)  # the per-step inputs, taken on a node of their own (railmpc_msgs_py.runtime)
         self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS)
-        self.sub_cmd = self.hot.subscribe(c.JointState, c.ACTUATOR_TOPIC, self.on_command, c.CONTROL_QOS,
+        self.sub_cmd = self.hot.subscribe(c.JointState, self.force_topic, self.on_command, c.CONTROL_QOS,
                                           with_writer=True)
         self.create_subscription(c.Bool, c.ESTOP_TOPIC, self.on_estop, c.ESTOP_QOS)  # the actuator's own e-stop
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
@@ -105,8 +105,8 @@ class SimNode(Node):
         now = time.monotonic()
         with self.lock:
             try:
-                self.plant.writer.admit(writer, lambda: matched_writers(self.hot.node, c.ACTUATOR_TOPIC))
-                cmd = m.decode_actuator(msg)
+                self.plant.writer.admit(writer, lambda: matched_writers(self.hot.node, self.force_topic))
+                cmd = m.decode_actuator(msg, self.force_topic)
                 self.publish(self.stepper.on_command(cmd.stamp_ns, cmd.forces, cmd.safety, now))
             except m.MessageError as err:
                 self.rejections.note(err)
@@ -181,7 +181,7 @@ class SimNode(Node):
         if not ros_ok():
             return  # stopping: the context is gone
         run = self.plant
-        run.writer.observe(matched_writers(self.hot.node, c.ACTUATOR_TOPIC))
+        run.writer.observe(matched_writers(self.hot.node, self.force_topic))
         values = {**run.diagnostics(), **self.tuning.values(), **self.rejections.as_values()}
         level = "error" if run.alarm else "warn" if self.rejections.total or run.counters.command_timeouts else "ok"
         self.pub_diag.publish(m.encode_diagnostics(time.time_ns(), NODE_NAME, level, run.alarm or self.mode, values))
