@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from railmpc_core.arrays import Vector
-from railmpc_core.vehicle import N_INPUTS, N_STATES, DiscreteModel
+from railmpc_core.vehicle import N_DISTURBANCES, N_INPUTS, N_STATES, DiscreteModel
 
 
 class Plant:
@@ -20,6 +20,7 @@ class Plant:
         self.model = model
         self.x: Vector = np.zeros(N_STATES) if x0 is None else np.array(x0, dtype=float)
         self.u_prev: Vector = np.zeros(N_INPUTS)
+        self.w_prev: Vector = np.zeros(N_DISTURBANCES)  # the track input of the sample that ended at t_k
         self.k = 0
 
     def measure(self) -> Vector:
@@ -32,4 +33,5 @@ class Plant:
         m = self.model
         self.x = m.A @ self.x + m.B1 @ w + m.B2 @ u
         self.u_prev = np.array(u, dtype=float)
+        self.w_prev = np.array(w, dtype=float)
         self.k += 1

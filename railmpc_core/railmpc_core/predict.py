@@ -14,18 +14,22 @@ This is the stationary variance of the very samples the simulation reports (y[k]
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.closed_loop import close_loop
 from railmpc_core.controllers.base import LinearController
+from railmpc_core.controllers.estimated import EstimatedStateController
 from railmpc_core.errors import ConfigError
-from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS
+from railmpc_core.estimator import filter_model
+from railmpc_core.measurement import ACCELERATIONS, DEFLECTIONS, measurement_matrices
 from railmpc_core.params import VehicleParams
 from railmpc_core.report import RmsResult
-from railmpc_core.track import white_noise_intensity
-from railmpc_core.vehicle import discrete_model
+from railmpc_core.track import sample_variance, white_noise_intensity
+from railmpc_core.vehicle import N_INPUTS, N_STATES, discrete_model
 
 
 def predict_rms(controller: LinearController, p: VehicleParams) -> RmsResult:
@@ -53,3 +57,69 @@ def predict_rms(controller: LinearController, p: VehicleParams) -> RmsResult:
         raise ArithmeticError(f"Lyapunov solution for '{controller.name}' is not a covariance")
     std_m, std_u = np.sqrt(np.maximum(var_m, 0.0)), np.sqrt(np.maximum(var_u, 0.0))
     return RmsResult(controller.name, std_m[ACCELERATIONS], std_m[DEFLECTIONS], std_u)
+
+
+@dataclass(frozen=True)
+class EstimatedPrediction:
+    """The exact RMS of plant + filter + law, and the RMS of the estimation error x - x_hat per state."""
+
+    rms: RmsResult
+    estimation_error: Vector  # (10,), the units of STATE_UNITS
+
+
+def estimated_loop(controller: EstimatedStateController, p: VehicleParams, sigma: Vector) -> dict[str, Matrix]:
+    """The augmented loop z = [X; xi_p; u_prev] driven by wl[k] (variance W/dt) and the sensor noise v[k]
+    (sigma, the true one): X = [x; wl[k-1..k-N-1]] is the plant with its track history (the "line" filter
+    model of the true vehicle, railmpc_core.estimator), xi_p the filter's prediction. With the filter gain
+    L, the law u = K m_hat = Kx x_hat + Ku u_prev (K = Dc [Mx, Mu]) and E = [I_10, 0]::
+
+        xi_f = L Hp X + (I - L Hf) xi_p + L v              (Gf z + L v)
+        u    = Kx E xi_f + Ku u_prev                         (Gu z + Guv v)
+        X+ = Phi_p X + Gam_p wl + Bu_p u,  xi_p+ = Phi_f xi_f + Bu_f u,  u_prev+ = u
+    """
+    plant, kf = filter_model(p, controller.sensor_names, "line"), controller.kalman
+    f, gain = kf.model, controller.static_gain()
+    mx, mu = measurement_matrices(controller.model)
+    kx, ku = gain @ mx, gain @ mu
+    n_p, n_f = plant.n, f.n
+    nz = n_p + n_f + N_INPUTS
+    xs, fs, us = slice(0, n_p), slice(n_p, n_p + n_f), slice(n_p + n_f, nz)
+    gf = np.zeros((n_f, nz))
+    gf[:, xs], gf[:, fs] = kf.L @ plant.H, np.eye(n_f) - kf.L @ f.H
+    gu = kx @ gf[:N_STATES]
+    gu[:, us] += ku
+    guv = kx @ kf.L[:N_STATES]
+    acl = np.zeros((nz, nz))
+    acl[xs, xs] = plant.Phi
+    acl[xs] += plant.Bu @ gu
+    acl[fs] = f.Phi @ gf + f.Bu @ gu
+    acl[us] = gu
+    bw = np.zeros((nz, 1))
+    bw[xs] = plant.Gam
+    bv = np.vstack([plant.Bu @ guv, f.Phi @ kf.L + f.Bu @ guv, guv]) * sigma
+    gm = np.zeros((mx.shape[0], nz))
+    gm[:, :N_STATES], gm[:, us] = mx, mu  # x is the first block of X
+    ge = -gf[:N_STATES]
+    ge[:, :N_STATES] += np.eye(N_STATES)
+    return {"Acl": acl, "Bw": bw, "Bv": bv, "Gm": gm, "Gu": gu, "Guv": guv * sigma, "Ge": ge,
+            "Gev": -kf.L[:N_STATES] * sigma}
+
+
+def predict_estimated(controller: EstimatedStateController, p: VehicleParams, sigma: Vector) -> EstimatedPrediction:
+    """Stationary RMS of the vehicle under `controller` fed by sensors of true noise `sigma` (see estimated_loop)."""
+    loop = estimated_loop(controller, p, sigma)
+    acl = loop["Acl"]
+    radius = float(np.max(np.abs(np.linalg.eigvals(acl))))
+    if radius >= 1.0:
+        raise ConfigError(f"controller '{controller.name}': the closed loop is unstable (spectral radius {radius:.6f})")
+    drive = sample_variance(p) * loop["Bw"] @ loop["Bw"].T + loop["Bv"] @ loop["Bv"].T
+    cov = solve_discrete_lyapunov(acl, drive)
+
+    def std(g: Matrix, gv: Matrix | None = None) -> Vector:
+        var = np.einsum("ij,jk,ik->i", g, cov, g) + (0.0 if gv is None else np.sum(gv**2, axis=1))
+        out: Vector = np.sqrt(np.maximum(var, 0.0))
+        return out
+
+    std_m, std_u = std(loop["Gm"]), std(loop["Gu"], loop["Guv"])
+    rms = RmsResult(controller.name, std_m[ACCELERATIONS], std_m[DEFLECTIONS], std_u)
+    return EstimatedPrediction(rms, std(loop["Ge"], loop["Gev"]))

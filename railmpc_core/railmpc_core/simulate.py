@@ -6,6 +6,9 @@ Two engines give the same samples m[k], u[k] (railmpc_core.measurement):
 - "batch": for linear controllers, the closed loop (railmpc_core.closed_loop) in modal coordinates,
   z = V q with Acl = V diag(lambda) V^-1 and q_j[k+1] = lambda_j q_j[k] + (V^-1 Bcl w[k])_j run by
   scipy.signal.lfilter; equal to "step" to rounding (~1e-12 relative), much faster.
+With sensors (railmpc_core.sensors.SensorModel) the controller steps on the readings
+s[k] = sensors.read(x[k], u[k-1], w[k-1]) instead of m[k] (state source "estimated"; always "step"), and the
+run keeps the controller's estimate x_hat[k] for the estimation error.
 "auto" picks "batch" when the controller is a LinearController and its modal basis well conditioned, else
 "step". The LMI-MPC always steps (it solves Theorem 3.1 every sample), even where its optimum is linear.
 """
@@ -18,15 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-from railmpc_core.arrays import Matrix
+from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.closed_loop import close_loop
 from railmpc_core.controllers.base import Controller, LinearController
+from railmpc_core.controllers.estimated import EstimatedStateController
 from railmpc_core.errors import ConfigError
-from railmpc_core.measurement import N_MEASUREMENTS
+from railmpc_core.measurement import N_MEASUREMENTS, STATE
 from railmpc_core.plant import Plant
-from railmpc_core.report import RmsResult, rms_of_run
+from railmpc_core.report import RmsResult, rms_of_run, rms_with_ci
+from railmpc_core.sensors import SensorModel
 from railmpc_core.track import Track
-from railmpc_core.vehicle import N_INPUTS, DiscreteModel
+from railmpc_core.vehicle import N_INPUTS, N_STATES, DiscreteModel
 
 ENGINES = ("auto", "step", "batch")
 MAX_MODAL_CONDITION = 1e8
@@ -43,29 +48,48 @@ class Run:
     inputs: Matrix
     dt: float
     engine: str
+    estimates: Matrix | None = None  # x_hat[k] (n, 10) of an estimated-state controller
+
+    def estimation_error(self, skip_seconds: float = 0.0) -> tuple[Vector, Vector]:
+        """RMS of x[k] - x_hat[k] per state and its 95 % half-width (needs `estimates`)."""
+        if self.estimates is None:
+            raise ValueError(f"run of '{self.controller}' has no state estimates")
+        skip = int(round(skip_seconds / self.dt))
+        return rms_with_ci(self.measurements[skip:, STATE] - self.estimates[skip:])
 
     def rms(self, skip_seconds: float = 0.0) -> RmsResult:
         """RMS with 95 % confidence intervals, skipping the first `skip_seconds` s of transient."""
         return rms_of_run(self.controller, self.measurements, self.forces, int(round(skip_seconds / self.dt)))
 
 
-def simulate_steps(controller: Controller, model: DiscreteModel, track: Track, progress: Progress | None = None) -> Run:
-    """The "step" engine: m = plant.measure(); u = controller.step(m); plant.advance(u, w[k])."""
+def simulate_steps(controller: Controller, model: DiscreteModel, track: Track, progress: Progress | None = None,
+                   sensors: SensorModel | None = None) -> Run:
+    """The "step" engine: m = plant.measure(); u = controller.step(m, or the readings s); plant.advance(u, w[k])."""
     w = track.inputs()
     n = len(w)
     plant = Plant(model)
     controller.reset()
+    if sensors is not None:
+        sensors.reset()
     ms, us = np.empty((n, N_MEASUREMENTS)), np.empty((n, N_INPUTS))
+    estimated = controller if isinstance(controller, EstimatedStateController) else None
+    if (sensors is None) != (estimated is None):
+        raise ConfigError(f"controller '{controller.name}': sensors go with an estimated-state controller only")
+    xh = np.empty((n, N_STATES))
     for k in range(n):
         m = plant.measure()
-        u = controller.step(m)
+        if sensors is None or estimated is None:
+            u = controller.step(m)
+        else:
+            u = estimated.step(sensors.read(plant.x, plant.u_prev, plant.w_prev))
+            xh[k] = estimated.estimate
         ms[k], us[k] = m, u
         plant.advance(u, w[k])
         if progress is not None and k % 1000 == 0:
             progress(k, n)
     if progress is not None:
         progress(n, n)
-    return Run(controller.name, ms, us, w, model.dt, "step")
+    return Run(controller.name, ms, us, w, model.dt, "step", None if estimated is None else xh)
 
 
 def simulate_batch(controller: Controller, model: DiscreteModel, track: Track) -> Run | None:
@@ -91,12 +115,17 @@ def simulate(
     track: Track,
     engine: str = "auto",
     progress: Progress | None = None,
+    sensors: SensorModel | None = None,
 ) -> Run:
     """Simulate from rest (x[0] = 0) over the whole track with the chosen engine (see module docstring)."""
     if engine not in ENGINES:
         raise ConfigError(f"--engine: unknown engine '{engine}' (expected one of: {', '.join(ENGINES)})")
     if abs(track.dt - model.dt) > 1e-12 * model.dt:
         raise ConfigError(f"track sample time {track.dt!r} s differs from the model's {model.dt!r} s")
+    if sensors is not None:
+        if engine == "batch":
+            raise ConfigError("--engine batch: an estimated-state run steps sample by sample (--engine step)")
+        return simulate_steps(controller, model, track, progress, sensors)
     if engine in ("auto", "batch"):
         run = simulate_batch(controller, model, track)
         if run is not None:

@@ -1,5 +1,6 @@
 """Analytical RMS against the published passive results and the reference skyhook table."""
 
+import numpy as np
 import pytest
 from railmpc_core.controllers.factory import ControllerOptions, make_controller
 from railmpc_core.params import load_params
@@ -66,3 +67,52 @@ def test_speed_changes_the_delay_and_the_input_power():
     ctrl = make_controller("passive", p).linear_form()
     slow, fast = predict_rms(ctrl, p.with_overrides(speed=30.0)), predict_rms(ctrl, p)
     assert slow.acc[0] < fast.acc[0]
+
+
+def estimated_controller(name, p, level):
+    from railmpc_core.sensors import load_sensors
+
+    sensors = load_sensors().with_level(level)
+    options = ControllerOptions(state_source="estimated", sensors=sensors, skyhook_corner_hz=0.0)
+    return make_controller(name, p, options), sensors
+
+
+def test_estimated_state_mpc_with_ideal_sensors_is_within_5_percent_of_full_state_mpc():
+    from railmpc_core.predict import predict_estimated
+
+    p = load_params()
+    full = predict_rms(make_controller("mpc", p).linear_form(), p)
+    controller, sensors = estimated_controller("mpc", p, "ideal")
+    est = predict_estimated(controller, p, sensors.sigma(p.sample_time)).rms
+    assert est.acc[0] == pytest.approx(full.acc[0], rel=0.05)
+    assert est.acc[0] != full.acc[0]  # the estimate is not the state
+
+
+def test_estimated_state_prediction_agrees_with_a_simulation_within_its_95_percent_intervals():
+    # A short delay line (speed 400 m/s) keeps this affordable; the README's 300 s run is at the vehicle's speed.
+    from railmpc_core.predict import predict_estimated
+    from railmpc_core.sensors import SensorModel
+    from railmpc_core.simulate import simulate
+    from railmpc_core.track import random_track
+    from railmpc_core.vehicle import discrete_model
+
+    p = load_params().with_overrides(speed=400.0)
+    controller, sensors = estimated_controller("skyhook", p, "poor")
+    pred = predict_estimated(controller, p, sensors.sigma(p.sample_time)).rms
+    run = simulate(controller, discrete_model(p), random_track(p, 60.0, seed=4), sensors=SensorModel(p, sensors))
+    sim = run.rms(skip_seconds=10.0)
+    for got, half, want in ((sim.acc, sim.ci95_acc, pred.acc), (sim.defl, sim.ci95_defl, pred.defl),
+                            (sim.force, sim.ci95_force, pred.force)):
+        assert np.all(np.abs(got - want) <= half), (got, half, want)
+
+
+def test_noisier_sensors_cost_ride_quality_and_estimation_accuracy():
+    from railmpc_core.predict import predict_estimated
+
+    p = load_params().with_overrides(speed=400.0)
+    results = []
+    for level in ("typical", "poor"):
+        controller, sensors = estimated_controller("mpc", p, level)
+        results.append(predict_estimated(controller, p, sensors.sigma(p.sample_time)))
+    assert results[1].rms.acc[0] > results[0].rms.acc[0]  # centre
+    assert np.all(results[1].estimation_error > results[0].estimation_error)

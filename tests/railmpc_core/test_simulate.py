@@ -76,3 +76,23 @@ def test_bad_engine_and_mismatched_sample_time():
     other = random_track(p.with_overrides(sample_time=0.002), 1.0, 0)
     with pytest.raises(ConfigError, match="track sample time 0.002 s differs"):
         simulate(make_controller("passive", p), model, other)
+
+
+def test_an_estimated_state_run_is_reproducible_from_its_track_and_sensor_seeds():
+    from dataclasses import replace
+
+    from railmpc_core.controllers.factory import ControllerOptions, make_controller
+    from railmpc_core.sensors import SensorModel, load_sensors
+    from railmpc_core.track import random_track
+
+    p = load_params().with_overrides(speed=400.0)
+    sensors = load_sensors()
+    controller = make_controller("skyhook", p, ControllerOptions(state_source="estimated", sensors=sensors))
+    track = random_track(p, 1.0, seed=3)
+    runs = [simulate(controller, discrete_model(p), track, sensors=SensorModel(p, s))
+            for s in (sensors, sensors, replace(sensors, seed=sensors.seed + 1))]
+    assert runs[0].engine == "step" and runs[0].estimates is not None
+    assert np.array_equal(runs[0].forces, runs[1].forces) and np.array_equal(runs[0].estimates, runs[1].estimates)
+    assert not np.array_equal(runs[0].forces, runs[2].forces)
+    with pytest.raises(ConfigError, match="estimated-state run steps"):
+        simulate(controller, discrete_model(p), track, engine="batch", sensors=SensorModel(p, sensors))

@@ -15,14 +15,17 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any, NoReturn
 
 from railmpc_core.controllers.base import Controller
-from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
+from railmpc_core.controllers.factory import CONTROLLER_NAMES, STATE_SOURCES, ControllerOptions, make_controller
 from railmpc_core.controllers.mpc import add_mpc_options, mpc_config_from_args
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
 from railmpc_core.errors import EXIT_USAGE, ConfigError
+from railmpc_core.estimator import DELAY_MODELS
 from railmpc_core.params import VehicleParams, load_params
+from railmpc_core.sensors import NOISE_LEVELS, SensorConfig, load_sensors
 
 ROS_HINT = "`make setup` in the railmpc tree installs it into .venv and builds ros2_ws"
 
@@ -99,6 +102,34 @@ def add_controller_options(parser: argparse.ArgumentParser, default: str | None 
         "(default: %(default)g)",
     )
     add_mpc_options(parser)
+    add_sensor_options(parser)
+
+
+def add_sensor_options(parser: argparse.ArgumentParser) -> None:
+    """--state-source --sensors --sensor-noise --sensor-seed --delay-model (railmpc_core.sensors, .estimator)."""
+    g = parser.add_argument_group("sensors and state estimation")
+    g.add_argument("--state-source", choices=STATE_SOURCES, default="full",
+                   help="full: the controller reads the plant state; estimated: a Kalman filter on the sensors "
+                   "(default: %(default)s)")
+    g.add_argument("--sensors", metavar="FILE", help="sensor set and noise YAML (default: the shipped set)")
+    g.add_argument("--sensor-noise", choices=NOISE_LEVELS, help="noise level of the sensor file (default: its own)")
+    g.add_argument("--sensor-seed", type=int, metavar="N", help="sensor-noise seed (default: the sensor file's)")
+    g.add_argument("--delay-model", choices=DELAY_MODELS, default="line",
+                   help="the filter's trailing input: line (delay line, exact) or white (as fresh noise) "
+                   "(default: %(default)s)")
+
+
+def sensor_config(args: argparse.Namespace) -> SensorConfig:
+    """The sensor file of --sensors at --sensor-noise, with --sensor-seed."""
+    config = load_sensors(getattr(args, "sensors", None))
+    if getattr(args, "sensor_noise", None):
+        config = config.with_level(args.sensor_noise)
+    seed = getattr(args, "sensor_seed", None)
+    if seed is not None:
+        if seed < 0:
+            raise ConfigError(f"--sensor-seed {seed} must not be negative")
+        config = replace(config, seed=seed)
+    return config
 
 
 def vehicle_params(args: argparse.Namespace) -> VehicleParams:
@@ -108,7 +139,10 @@ def vehicle_params(args: argparse.Namespace) -> VehicleParams:
 
 def controller_from_args(name: str, args: argparse.Namespace, p: VehicleParams) -> Controller:
     mpc = mpc_config_from_args(args) if name == "mpc" else None
-    options = ControllerOptions(skyhook_gain=args.skyhook_gain, skyhook_corner_hz=args.skyhook_fc, mpc=mpc)
+    source = getattr(args, "state_source", "full")
+    options = ControllerOptions(skyhook_gain=args.skyhook_gain, skyhook_corner_hz=args.skyhook_fc, mpc=mpc,
+                                state_source=source, sensors=sensor_config(args) if source == "estimated" else None,
+                                delay_model=getattr(args, "delay_model", "line"))
     return make_controller(name, p, options)
 
 

@@ -7,28 +7,46 @@ import sys
 import time
 from typing import Any
 
+from railmpc_core.arrays import Vector
 from railmpc_core.cli.common import (
     add_controller_options,
     add_vehicle_options,
     controller_from_args,
     emit,
     finite_float,
+    sensor_config,
     vehicle_params,
 )
+from railmpc_core.controllers.estimated import EstimatedStateController
 from railmpc_core.errors import ConfigError
-from railmpc_core.predict import predict_rms
+from railmpc_core.predict import predict_estimated, predict_rms
 from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_span
+from railmpc_core.sensors import SensorModel
 from railmpc_core.simulate import ENGINES, simulate
 from railmpc_core.track import TRACK_KINDS, make_track
-from railmpc_core.vehicle import discrete_model
+from railmpc_core.vehicle import STATE_NAMES, discrete_model
 
 
 def predicted(name: str, args: argparse.Namespace) -> RmsResult:
+    return predicted_with_error(name, args)[0]
+
+
+def predicted_with_error(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str, float] | None]:
+    """The exact RMS, and with --state-source estimated the estimation-error RMS per state (SI)."""
     p = vehicle_params(args)
-    linear = controller_from_args(name, args, p).linear_form()
+    controller = controller_from_args(name, args, p)
+    if isinstance(controller, EstimatedStateController):
+        pred = predict_estimated(controller, p, sensor_config(args).sigma(p.sample_time))
+        return pred.rms, error_json(pred.estimation_error)
+    linear = controller.linear_form()
     if linear is None:
         raise ConfigError(f"--controller {name}: no linear form to analyse")
-    return predict_rms(linear, p)
+    return predict_rms(linear, p), None
+
+
+def error_json(rms: Vector) -> dict[str, float]:
+    """The estimation-error RMS per state, keyed by state name (units of vehicle.STATE_UNITS)."""
+    return {name: float(value) for name, value in zip(STATE_NAMES, rms, strict=True)}
 
 
 class ProgressBar:
@@ -56,10 +74,14 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     check_run_span(args.duration, args.skip, p.sample_time)
     track = make_track(args.track, p, args.duration, args.seed)
     controller = controller_from_args(name, args, p)
+    sensors = SensorModel(p, sensor_config(args)) if isinstance(controller, EstimatedStateController) else None
     start = time.perf_counter()
-    run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"))
+    run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"), sensors)
     elapsed = time.perf_counter() - start
     info: dict[str, Any] = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description}
+    if run.estimates is not None:
+        err, half = run.estimation_error(args.skip)
+        info["estimation_error"], info["estimation_error_ci95"] = error_json(err), error_json(half)
     stats = getattr(controller, "stats", None)
     if callable(stats):  # the LMI-MPC: which path produced each sample's gain
         info["controller_stats"] = stats()
@@ -79,8 +101,13 @@ def check_run_span(duration: float, skip: float, dt: float) -> None:
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    result = predicted(args.controller, args).to_json()
-    emit(args, result, format_table([(f"{args.controller} (predicted)", result)]))
+    rms, error = predicted_with_error(args.controller, args)
+    result = rms.to_json()
+    table = format_table([(f"{args.controller} (predicted)", result)])
+    if error is not None:
+        result["estimation_error"] = error
+        table += "\nestimation error RMS: " + ", ".join(f"{k} {v:.3g}" for k, v in error.items())
+    emit(args, result, table)
     return 0
 
 

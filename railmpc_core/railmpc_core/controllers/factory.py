@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from railmpc_core.controllers.base import Controller
@@ -10,26 +10,38 @@ from railmpc_core.controllers.passive import passive
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN, ideal_skyhook, practical_skyhook
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import VehicleParams
+from railmpc_core.sensors import SensorConfig, load_sensors
 
 if TYPE_CHECKING:
     from railmpc_core.controllers.mpc import MpcConfig
 
 CONTROLLER_NAMES = ("passive", "skyhook", "mpc")
+STATE_SOURCES = ("full", "estimated")
 
 
 @dataclass(frozen=True)
 class ControllerOptions:
     """Controller settings. skyhook_corner_hz = 0 selects the ideal skyhook (state feedback); mpc None
-    is the paper's best row with constraints off (railmpc_core.controllers.mpc.MpcConfig defaults)."""
+    is the paper's best row with constraints off (railmpc_core.controllers.mpc.MpcConfig defaults).
+    state_source "estimated" runs the law from the sensors `sensors` (None: data/sensors.yaml) through the
+    Kalman filter with `delay_model` (railmpc_core.estimator); the skyhook is then the ideal law on the
+    estimated velocities (the estimate replaces the practical skyhook's leaky integrator)."""
 
     skyhook_gain: float = DEFAULT_GAIN  # N s/m per end
     skyhook_corner_hz: float = DEFAULT_CORNER  # Hz, leaky-integrator corner of the practical skyhook
     mpc: MpcConfig | None = None
+    state_source: str = "full"
+    sensors: SensorConfig | None = None
+    delay_model: str = "line"
 
 
 def make_controller(name: str, p: VehicleParams, options: ControllerOptions | None = None) -> Controller:
     """passive | skyhook (practical, or ideal when skyhook_corner_hz == 0) | mpc."""
     o = options or ControllerOptions()
+    if o.state_source not in STATE_SOURCES:
+        raise ConfigError(f"state_source: '{o.state_source}' is not one of: {', '.join(STATE_SOURCES)}")
+    if o.state_source == "estimated":
+        return estimated_controller(name, p, o)
     if name == "passive":
         return passive()
     if name == "skyhook":
@@ -41,3 +53,14 @@ def make_controller(name: str, p: VehicleParams, options: ControllerOptions | No
 
         return mpc_from_args(p, config=o.mpc)
     raise ConfigError(f"--controller: unknown controller '{name}' (expected one of: {', '.join(CONTROLLER_NAMES)})")
+
+
+def estimated_controller(name: str, p: VehicleParams, o: ControllerOptions) -> Controller:
+    """The law `name` on the Kalman estimate from the sensors of `o` (see ControllerOptions)."""
+    from railmpc_core.controllers.estimated import EstimatedStateController
+    from railmpc_core.estimator import design_filter
+    from railmpc_core.vehicle import discrete_model
+
+    sensors = o.sensors or load_sensors()
+    law = make_controller(name, p, replace(o, state_source="full", skyhook_corner_hz=0.0))
+    return EstimatedStateController(law, design_filter(p, sensors, o.delay_model), discrete_model(p), sensors.names)
