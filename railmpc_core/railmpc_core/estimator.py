@@ -191,5 +191,11 @@ def design_filter(p: VehicleParams, config: SensorConfig, delay_model: str = "li
     obs = observability(p, config.names)
     if not obs.observable:
         raise ConfigError(f"sensor set {', '.join(config.names)}: {obs.describe()}")
+    return KalmanFilter(filter_model(p, config.names, delay_model), design_sigma(p, config))
+
+
+def design_sigma(p: VehicleParams, config: SensorConfig) -> Vector:
+    """The sensor noise the filter is designed for: the configured sigma, at least SIGMA_FLOOR."""
     floor = np.array([SIGMA_FLOOR[k] for k in config.kinds()])
-    return KalmanFilter(filter_model(p, config.names, delay_model), np.maximum(config.sigma(p.sample_time), floor))
+    out: Vector = np.maximum(config.sigma(p.sample_time), floor)
+    return out

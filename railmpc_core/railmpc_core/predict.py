@@ -77,7 +77,7 @@ def estimated_loop(controller: EstimatedStateController, p: VehicleParams, sigma
         u    = Kx E xi_f + Ku u_prev                         (Gu z + Guv v)
         X+ = Phi_p X + Gam_p wl + Bu_p u,  xi_p+ = Phi_f xi_f + Bu_f u,  u_prev+ = u
     """
-    plant, kf = filter_model(p, controller.sensor_names, "line"), controller.kalman
+    plant, kf = filter_model(p, controller.sensor_names, "line"), controller.steady
     f, gain = kf.model, controller.static_gain()
     mx, mu = measurement_matrices(controller.model)
     kx, ku = gain @ mx, gain @ mu

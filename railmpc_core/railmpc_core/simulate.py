@@ -24,7 +24,7 @@ from scipy.signal import lfilter
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.closed_loop import close_loop
 from railmpc_core.controllers.base import Controller, LinearController
-from railmpc_core.controllers.estimated import EstimatedStateController
+from railmpc_core.controllers.estimated import ScreenedEstimator
 from railmpc_core.errors import ConfigError
 from railmpc_core.measurement import N_MEASUREMENTS, STATE
 from railmpc_core.plant import Plant
@@ -72,7 +72,7 @@ def simulate_steps(controller: Controller, model: DiscreteModel, track: Track, p
     if sensors is not None:
         sensors.reset()
     ms, us = np.empty((n, N_MEASUREMENTS)), np.empty((n, N_INPUTS))
-    estimated = controller if isinstance(controller, EstimatedStateController) else None
+    estimated = controller if isinstance(controller, ScreenedEstimator) else None
     if (sensors is None) != (estimated is None):
         raise ConfigError(f"controller '{controller.name}': sensors go with an estimated-state controller only")
     xh = np.empty((n, N_STATES))

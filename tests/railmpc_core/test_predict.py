@@ -83,7 +83,7 @@ def test_estimated_state_mpc_with_ideal_sensors_is_within_5_percent_of_full_stat
     p = load_params()
     full = predict_rms(make_controller("mpc", p).linear_form(), p)
     controller, sensors = estimated_controller("mpc", p, "ideal")
-    est = predict_estimated(controller, p, sensors.sigma(p.sample_time)).rms
+    est = predict_estimated(controller.inner, p, sensors.sigma(p.sample_time)).rms
     assert est.acc[0] == pytest.approx(full.acc[0], rel=0.05)
     assert est.acc[0] != full.acc[0]  # the estimate is not the state
 
@@ -98,7 +98,7 @@ def test_estimated_state_prediction_agrees_with_a_simulation_within_its_95_perce
 
     p = load_params().with_overrides(speed=400.0)
     controller, sensors = estimated_controller("skyhook", p, "poor")
-    pred = predict_estimated(controller, p, sensors.sigma(p.sample_time)).rms
+    pred = predict_estimated(controller.inner, p, sensors.sigma(p.sample_time)).rms
     run = simulate(controller, discrete_model(p), random_track(p, 60.0, seed=4), sensors=SensorModel(p, sensors))
     sim = run.rms(skip_seconds=10.0)
     for got, half, want in ((sim.acc, sim.ci95_acc, pred.acc), (sim.defl, sim.ci95_defl, pred.defl),
@@ -113,6 +113,6 @@ def test_noisier_sensors_cost_ride_quality_and_estimation_accuracy():
     results = []
     for level in ("typical", "poor"):
         controller, sensors = estimated_controller("mpc", p, level)
-        results.append(predict_estimated(controller, p, sensors.sigma(p.sample_time)))
+        results.append(predict_estimated(controller.inner, p, sensors.sigma(p.sample_time)))
     assert results[1].rms.acc[0] > results[0].rms.acc[0]  # centre
     assert np.all(results[1].estimation_error > results[0].estimation_error)

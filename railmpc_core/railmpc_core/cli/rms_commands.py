@@ -17,7 +17,7 @@ from railmpc_core.cli.common import (
     sensor_config,
     vehicle_params,
 )
-from railmpc_core.controllers.estimated import EstimatedStateController
+from railmpc_core.controllers.estimated import ScreenedEstimator
 from railmpc_core.errors import ConfigError
 from railmpc_core.predict import predict_estimated, predict_rms
 from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_span
@@ -35,8 +35,8 @@ def predicted_with_error(name: str, args: argparse.Namespace) -> tuple[RmsResult
     """The exact RMS, and with --state-source estimated the estimation-error RMS per state (SI)."""
     p = vehicle_params(args)
     controller = controller_from_args(name, args, p)
-    if isinstance(controller, EstimatedStateController):
-        pred = predict_estimated(controller, p, sensor_config(args).sigma(p.sample_time))
+    if isinstance(controller, ScreenedEstimator):
+        pred = predict_estimated(controller.inner, p, sensor_config(args).sigma(p.sample_time))
         return pred.rms, error_json(pred.estimation_error)
     linear = controller.linear_form()
     if linear is None:
@@ -74,7 +74,7 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     check_run_span(args.duration, args.skip, p.sample_time)
     track = make_track(args.track, p, args.duration, args.seed)
     controller = controller_from_args(name, args, p)
-    sensors = SensorModel(p, sensor_config(args)) if isinstance(controller, EstimatedStateController) else None
+    sensors = SensorModel(p, sensor_config(args)) if isinstance(controller, ScreenedEstimator) else None
     start = time.perf_counter()
     run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"), sensors)
     elapsed = time.perf_counter() - start

@@ -57,10 +57,13 @@ def make_controller(name: str, p: VehicleParams, options: ControllerOptions | No
 
 def estimated_controller(name: str, p: VehicleParams, o: ControllerOptions) -> Controller:
     """The law `name` on the Kalman estimate from the sensors of `o` (see ControllerOptions)."""
-    from railmpc_core.controllers.estimated import EstimatedStateController
-    from railmpc_core.estimator import design_filter
+    from railmpc_core.controllers.estimated import EstimatedStateController, ScreenedEstimator
+    from railmpc_core.estimator import design_filter, design_sigma
     from railmpc_core.vehicle import discrete_model
 
     sensors = o.sensors or load_sensors()
     law = make_controller(name, p, replace(o, state_source="full", skyhook_corner_hz=0.0))
-    return EstimatedStateController(law, design_filter(p, sensors, o.delay_model), discrete_model(p), sensors.names)
+    kalman = design_filter(p, sensors, o.delay_model)
+    warmup = design_filter(p, sensors, "white") if o.delay_model == "line" and p.delay_samples > 0 else None
+    inner = EstimatedStateController(law, kalman, discrete_model(p), sensors.names, warmup)
+    return ScreenedEstimator(inner, design_sigma(p, sensors), sensors.sigma(p.sample_time) > 0)
