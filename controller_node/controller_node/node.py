@@ -1,11 +1,13 @@
 """controller node: a core controller behind the safety layer and an actuator driver, on the graph's topics.
 
-For every new measurement m[k] on /railmpc/vehicle the core's ControlLoop (railmpc_core.loop.control)
-computes u[k] = controller.step(m[k]) and hands it to the safety layer (railmpc_core.loop.safety: clamp,
-slew, watchdog, latched e-stop), which writes it through the driver named by ``driver`` (entry-point
-group ``railmpc.actuator_drivers``: topic, null, can, or a user's own). A repeated stamp (the lock-step
-sim re-asking) re-sends the cached command; a measurement that breaks the contract (or is off the sample
-grid, or older than the newest) is rejected and counted, and nothing of it reaches the driver.
+For every new measurement m[k] on /railmpc/vehicle (with ``state_source: estimated``: every complete frame
+of sensor readings s[k] from the sensor topics, and no subscription to /railmpc/vehicle) the core's
+ControlLoop (railmpc_core.loop.control) computes u[k] = controller.step(m[k]) and hands it to the safety
+layer (railmpc_core.loop.safety: clamp, slew, watchdog, latched e-stop), which writes it through the driver
+named by ``driver`` (entry-point group ``railmpc.actuator_drivers``: topic, null, can, or a user's own). A
+repeated stamp (the lock-step sim re-asking) re-sends the cached command; a measurement that breaks the
+contract (or is off the sample grid, or older than the newest) is rejected and counted, and nothing of it
+reaches the driver.
 
 /railmpc/estop (std_msgs/Bool, true) latches zero force; the service ``~/reset_estop`` (std_srvs/Trigger)
 releases it. /diagnostics carries the gain path and its counts, step time, deadline misses, the safety
@@ -15,13 +17,16 @@ counters, the driver's status and the rejections.
 from __future__ import annotations
 
 import time
+from functools import partial
 from typing import Any
 
+from railmpc_core.arrays import Vector
+from railmpc_core.controllers.estimated import ScreenedEstimator
 from railmpc_core.loop.control import ControlLoop
 from railmpc_core.loop.safety import SafeActuator, SafetyLimits
 from railmpc_core.loop.samples import Rejections, SampleClock
 from railmpc_core.params import load_params
-from railmpc_msgs_py.convert import MessageError, decode_estop, decode_vehicle, encode_diagnostics
+from railmpc_msgs_py.convert import MessageError, SensorInput, decode_estop, decode_vehicle, encode_diagnostics
 from railmpc_msgs_py.params import declare
 from railmpc_msgs_py.runtime import HotLoop, RealtimeTuning, quiet_gc, run_node, spin_in_thread, stop_thread
 from rclpy.executors import Executor
@@ -57,7 +62,13 @@ class ControllerNode(Node):
         # the measurements go through the hot loop (railmpc_msgs_py.runtime.HotLoop) on a node of their own
         self.hot = HotLoop.beside(self)
         events = c.hot_subscription_events()
-        self.hot.subscribe(c.JointState, c.VEHICLE_TOPIC, self.on_vehicle, c.CONTROL_QOS, event_callbacks=events)
+        if isinstance(self.controller, ScreenedEstimator):  # the sensor topics only, never /railmpc/vehicle
+            self.sensor_input = SensorInput(self.controller.inner.sensor_names)
+            for i, (topic, _) in enumerate(self.sensor_input.topics):
+                self.hot.subscribe(c.TOPIC_TYPES[topic], topic, partial(self.on_sensor, i), c.CONTROL_QOS,
+                                   event_callbacks=events)
+        else:
+            self.hot.subscribe(c.JointState, c.VEHICLE_TOPIC, self.on_vehicle, c.CONTROL_QOS, event_callbacks=events)
         self.create_subscription(c.Bool, c.ESTOP_TOPIC, self.on_estop, c.ESTOP_QOS)
         self.create_service(Trigger, f"~/{c.ESTOP_RESET_SERVICE}", self.on_reset_estop)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
@@ -76,9 +87,21 @@ class ControllerNode(Node):
     def on_vehicle(self, msg: c.JointState) -> None:
         try:
             meas = decode_vehicle(msg)
+        except MessageError as err:
+            self.rejections.note(err)
+            return
+        self.on_sample(meas.stamp_ns, meas.values)
+
+    def on_sensor(self, index: int, msg: object) -> None:
+        for stamp, readings in self.sensor_input.take(index, msg, self.rejections.note):
+            self.on_sample(stamp, readings)
+
+    def on_sample(self, stamp_ns: int, values: Vector) -> None:
+        """m[k] (or the sensor frame s[k]) to the control loop."""
+        try:
             if self.loop.steps == 0 and self.realtime:
                 self.tuning.apply()  # again: DDS may have started threads since (a few 10 us)
-            self.loop.on_measurement(meas.stamp_ns, meas.values)
+            self.loop.on_measurement(stamp_ns, values)
         except MessageError as err:
             self.rejections.note(err)
 

@@ -11,16 +11,17 @@ from __future__ import annotations
 from typing import Any
 
 from railmpc_core.controllers.base import Controller
-from railmpc_core.controllers.factory import CONTROLLER_NAMES, ControllerOptions, make_controller
+from railmpc_core.controllers.factory import CONTROLLER_NAMES, STATE_SOURCES, ControllerOptions, make_controller
 from railmpc_core.controllers.mpc_realtime import DEFAULT_MAX_GAIN_AGE
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
+from railmpc_core.estimator import DELAY_MODELS
 from railmpc_core.graph import MODES
 from railmpc_core.lmi.backends import BACKENDS
 from railmpc_core.lmi.solver import DEFAULT_BACKEND, DEFAULT_WBAR, LmiConfig
 from railmpc_core.lmi.weights import DEFAULT_GAMMA2, DEFAULT_Q1, DEFAULT_Q2, DEFAULT_R1
 from railmpc_core.loop.safety import SafetyLimits
 from railmpc_core.params import VehicleParams
-from railmpc_msgs_py.params import ParamSpec
+from railmpc_msgs_py.params import SENSOR_PARAMS, ParamSpec, sensor_config
 from railmpc_msgs_py.runtime import AFFINITY_PARAM, CPU_LATENCY_PARAM, PRIORITY_PARAM
 
 NODE_NAME = "controller"
@@ -65,6 +66,11 @@ PARAMS: tuple[ParamSpec, ...] = (
         low=0.0,
         high=100.0,
     ),
+    ParamSpec("state_source", "full", "full: the state from /railmpc/vehicle; estimated: a Kalman filter on the "
+              "sensor topics only", read_only=True, choices=STATE_SOURCES),
+    ParamSpec("delay_model", "line", "estimated: the filter's trailing input, line (delay line) or white",
+              read_only=True, choices=DELAY_MODELS),
+    *SENSOR_PARAMS,
     ParamSpec("driver", "topic", "actuator driver (entry point in railmpc.actuator_drivers)", read_only=True),
     ParamSpec("max_force", LIMITS.max_force, "force clamp per actuator, N", low=1.0, high=1e6),
     ParamSpec("max_slew_rate", LIMITS.max_slew_rate, "force slew-rate limit, N/s", low=1.0, high=1e12),
@@ -99,10 +105,13 @@ def mpc_config(p: dict[str, Any]) -> LmiConfig:
 
 
 def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
-    """The controller the parameters name; in real time the MPC's SDP runs in a process of its own."""
-    if p["controller"] == "mpc" and p["mode"] == "realtime":
+    """The controller the parameters name; in real time the MPC's SDP runs in a process of its own (full state)."""
+    if p["controller"] == "mpc" and p["mode"] == "realtime" and p["state_source"] == "full":
         from railmpc_core.controllers.mpc_realtime import RealtimeMpcController
 
         return RealtimeMpcController(vehicle, mpc_config(p), int(p["mpc_max_gain_age"]), f"node '{NODE_NAME}'")
-    options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p))
+    estimated = p["state_source"] == "estimated"
+    sensors = sensor_config(p, f"node '{NODE_NAME}'") if estimated else None
+    options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p), p["state_source"], sensors,
+                                p["delay_model"])
     return make_controller(p["controller"], vehicle, options)

@@ -45,10 +45,11 @@ from typing import Any
 import numpy as np
 from railmpc_core.cli.common import ArgumentParser, finite_float
 from railmpc_core.cli.rms_commands import check_run_span
-from railmpc_core.controllers.factory import CONTROLLER_NAMES
+from railmpc_core.controllers.factory import CONTROLLER_NAMES, STATE_SOURCES
 from railmpc_core.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, ConfigError
 from railmpc_core.graph import MODES
 from railmpc_core.report import DEFAULT_SKIP
+from railmpc_core.sensors import NOISE_LEVELS
 
 from railmpc_bringup.params_yaml import check_params_file, parse_overrides, spec_table
 
@@ -128,6 +129,11 @@ def node_args(args: argparse.Namespace, node: str, run_dir: Path, ros_params: Pa
     if args.record:  # step 0 waits until the recorder is matched (vehicle: controller + recorder)
         per_node["sim"].update(min_vehicle_subscribers=2, min_suspension_subscribers=1)
         per_node["track"]["min_track_subscribers"] = 2
+    if args.state_source == "estimated":  # the sim publishes the sensors, the controller reads only them (recorder)
+        sensors = {"sensor_noise": args.sensor_noise or "", "sensor_seed": args.sensor_seed}
+        per_node["sim"].update(publish_sensors=True, min_vehicle_subscribers=int(bool(args.record)),
+                               min_sensor_subscribers=1 + int(bool(args.record)), **sensors)
+        per_node["controller"].update(state_source="estimated", **sensors)
     for name in ("sim", "controller"):
         per_node[name]["cpu_latency_us"] = args.cpu_latency_us
     if args.mode == "realtime":
@@ -383,6 +389,7 @@ def collect_summary(
             rms = rms_json(controller_name, data["measurements"], data["forces"], round(plan.skip_s / plan.dt))
     return {
         "controller": args.controller,
+        "state_source": args.state_source,
         "mode": args.mode,
         "duration_s": args.duration,
         "seed": args.seed,
@@ -413,6 +420,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--controller", choices=CONTROLLER_NAMES, default="skyhook", help="controller (default: %(default)s)"
     )
     parser.add_argument("--mode", choices=MODES, default="lockstep", help="run mode (default: %(default)s)")
+    parser.add_argument("--state-source", choices=STATE_SOURCES, default="full",
+                        help="estimated: the sim publishes its sensors and the controller runs a Kalman filter on "
+                        "them, never reading /railmpc/vehicle (default: %(default)s)")
+    parser.add_argument("--sensor-noise", choices=NOISE_LEVELS, help="sensor noise level (default: the sensor file's)")
+    parser.add_argument("--sensor-seed", type=int, default=-1, metavar="N",
+                        help="sensor-noise seed (default: the sensor file's)")
     parser.add_argument("--duration", type=_positive, default=2.0, metavar="S", help="run length in s (default: 2)")
     parser.add_argument("--seed", type=int, default=1, metavar="N", help="random track seed (default: 1)")
     parser.add_argument(

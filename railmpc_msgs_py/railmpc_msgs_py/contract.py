@@ -43,6 +43,19 @@ std_msgs/Header                         k and needs w[k] (and u[k]): stamp t_k, 
                                         ``frame_id`` = the run's descriptor
                                         (railmpc_core.loop.handshake: mode,
                                         steps, vehicle fingerprint).
+``/railmpc/sensors/imu/<frame>``        one vertical accelerometer of the       CONTROL_QOS. sim -> the
+sensor_msgs/Imu                         sensor set (railmpc_core.sensors):      controller with state_source
+                                        ``frame_id`` = its place (body_leading, estimated (and tools), when
+                                        bogie_trailing, ...), ``linear_         the sim publishes sensors.
+                                        acceleration.z`` (m/s^2, x = y = 0),
+                                        covariance diag(UNMEASURED_VARIANCE,
+                                        UNMEASURED_VARIANCE, sigma^2);
+                                        orientation and angular velocity not
+                                        given (covariance[0] = -1); stamp t_k.
+``/railmpc/sensors/deflection``         the deflection transducers of the set:  CONTROL_QOS. as above.
+sensor_msgs/JointState                  ``name`` = their joints (leading_
+                                        secondary, ...), ``position`` =
+                                        readings (m); stamp t_k.
 ``/railmpc/estop``                      emergency stop: ``data = true``         ESTOP_QOS (reliable,
 std_msgs/Bool                           engages; latched in the driver layer    transient-local, keep-last
                                         until the controller's ``~/reset_estop`` 1). anyone -> controller.
@@ -64,8 +77,10 @@ stamped, named JointState (a named vector: every channel in ``position``) becaus
 all of it every step and one message per step is what keeps the lock-step graph above 1000 steps/s
 (measured here: one message each way 2500 round trips/s, three messages 1400). The channel names are
 the core's STATE_NAMES / OUTPUT_NAMES prefixed ``state/`` and ``sensor/`` (the deflection is both a
-state and a sensor reading; the prefix keeps names unique). sensor_msgs/Imu was not used: it carries one
-accelerometer per message, and the vehicle has three.
+state and a sensor reading; the prefix keeps names unique). It is the ground truth of the sim, for
+analysis and for full-state control. A controller with ``state_source: estimated`` reads only the sensor
+topics: an Imu per accelerometer (what a real accelerometer driver publishes) and one JointState of the
+deflection transducers, all stamped t_k, so the sim can be swapped for hardware drivers.
 
 Why these QoS. Control topics (vehicle, suspension, actuator) are best-effort keep-last depth 1: a
 late sample is useless, the newest wins. The lock-step graph must not lose what it waits for, so: the
@@ -81,10 +96,12 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray as DiagnosticArray  # re-exported: the contract's types
 from railmpc_core.graph import MODES as MODES  # re-exported: lockstep, realtime (defined without ROS)
+from railmpc_core.sensors import ACCELEROMETER, CATALOGUE
 from railmpc_core.vehicle import OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as Clock
+from sensor_msgs.msg import Imu as Imu
 from sensor_msgs.msg import JointState as JointState
 from std_msgs.msg import Bool as Bool
 from std_msgs.msg import Header as Header
@@ -99,6 +116,18 @@ ESTOP_TOPIC = "/railmpc/estop"
 CLOCK_TOPIC = "/clock"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 ESTOP_RESET_SERVICE = "reset_estop"  # private to the controller node: /controller/reset_estop
+IMU_TOPIC_PREFIX = "/railmpc/sensors/imu/"  # + the accelerometer's frame
+DEFLECTION_TOPIC = "/railmpc/sensors/deflection"
+UNMEASURED_VARIANCE = 1e6  # (m/s^2)^2: the variance given for an Imu's unmeasured x and y axes
+IMU_TOPICS = tuple(IMU_TOPIC_PREFIX + frame for kind, frame in CATALOGUE.values() if kind == ACCELEROMETER)
+
+
+def sensor_topics(names: tuple[str, ...]) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """(topic, the indices into s[k] it carries) of a sensor set: one Imu per accelerometer, in set order,
+    then the deflection JointState (when the set has deflection transducers)."""
+    imu = [(IMU_TOPIC_PREFIX + CATALOGUE[n][1], (i,)) for i, n in enumerate(names) if CATALOGUE[n][0] == ACCELEROMETER]
+    defl = tuple(i for i, n in enumerate(names) if CATALOGUE[n][0] != ACCELEROMETER)
+    return tuple(imu) + (((DEFLECTION_TOPIC, defl),) if defl else ())
 
 TOPIC_TYPES: dict[str, type] = {
     TRACK_TOPIC: JointState,
@@ -109,6 +138,8 @@ TOPIC_TYPES: dict[str, type] = {
     ESTOP_TOPIC: Bool,
     CLOCK_TOPIC: Clock,
     DIAGNOSTICS_TOPIC: DiagnosticArray,
+    DEFLECTION_TOPIC: JointState,
+    **{topic: Imu for topic in IMU_TOPICS},
 }
 
 # ---- names in the messages (field order) ---------------------------------------------------------
@@ -173,6 +204,8 @@ TOPICS: tuple[tuple[str, type, QoSProfile], ...] = (
     (ESTOP_TOPIC, Bool, ESTOP_QOS),
     (CLOCK_TOPIC, Clock, CLOCK_QOS),
     (DIAGNOSTICS_TOPIC, DiagnosticArray, DIAGNOSTICS_QOS),
+    (DEFLECTION_TOPIC, JointState, CONTROL_QOS),
+    *((topic, Imu, CONTROL_QOS) for topic in IMU_TOPICS),
 )
 
 

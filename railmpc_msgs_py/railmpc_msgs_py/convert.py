@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import array
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,20 +24,25 @@ from railmpc_core.graph import NS_PER_S as NS_PER_S  # re-exported: the stamps' 
 from railmpc_core.graph import from_ns
 from railmpc_core.loop.handshake import RunDescriptor
 from railmpc_core.loop.samples import InputError, stamp_to_ns
+from railmpc_core.loop.sensor_frame import SensorFrames
+from railmpc_core.sensors import CATALOGUE, SensorModel
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool, Header
 
 from railmpc_msgs_py.contract import (
     ACTUATOR_TOPIC,
+    DEFLECTION_TOPIC,
     SAFETY_FRAME,
     STEP_TOPIC,
     SUSPENSION_JOINTS,
     SUSPENSION_TOPIC,
     TRACK_JOINTS,
     TRACK_TOPIC,
+    UNMEASURED_VARIANCE,
     VEHICLE_CHANNELS,
     VEHICLE_TOPIC,
+    sensor_topics,
 )
 
 MessageError = InputError  # a message that breaks the contract: source (topic), kind, detail
@@ -211,6 +216,95 @@ def decode_actuator(msg: Any, source: str = ACTUATOR_TOPIC) -> ForceCommand:
     if frame == SAFETY_FRAME and forces.any():
         raise MessageError(source, "type", f"a '{SAFETY_FRAME}' command must be zero, got {forces.tolist()}")
     return ForceCommand(stamp, forces, frame == SAFETY_FRAME)
+
+
+def encode_imu(stamp_ns: int, frame: str, acceleration: float, variance: float) -> Imu:
+    """One vertical accelerometer: linear_acceleration.z (m/s^2), its variance; nothing else measured."""
+    z = _vector([acceleration], 1, frame, "linear_acceleration.z")[0]
+    msg = Imu()
+    msg.header.stamp, msg.header.frame_id = ns_to_time(stamp_ns), frame
+    msg.linear_acceleration.z = float(z)
+    msg.linear_acceleration_covariance = np.diag([UNMEASURED_VARIANCE, UNMEASURED_VARIANCE, variance]).ravel()
+    msg.orientation_covariance[0] = msg.angular_velocity_covariance[0] = -1.0  # not given (REP 145)
+    return msg
+
+
+def decode_imu(msg: Any, frame: str, source: str) -> tuple[int, Vector]:
+    """(stamp, [linear_acceleration.z]) of an Imu that must come from `frame`."""
+    if not isinstance(msg, Imu):
+        raise MessageError(source, "type", f"expected sensor_msgs/Imu, got {type(msg).__name__}")
+    if msg.header.frame_id != frame:
+        raise MessageError(source, "frame", f"Imu.header.frame_id = {msg.header.frame_id!r}, expected {frame!r}")
+    stamp = time_to_ns(msg.header.stamp, source)
+    return stamp, _vector([msg.linear_acceleration.z], 1, source, "Imu.linear_acceleration.z")
+
+
+def encode_deflections(stamp_ns: int, joints: Sequence[str], values: Any) -> JointState:
+    """The deflection transducers' readings (m) as JointState.position, named by their joints."""
+    return _encode_joint_state(stamp_ns, joints, position=_vector(values, len(joints), "deflections", "position"))
+
+
+def decode_deflections(msg: Any, joints: Sequence[str], source: str) -> tuple[int, Vector]:
+    stamp = _joint_state(msg, joints, source)
+    return stamp, _field(msg, "position", len(joints), source)
+
+
+def encode_sensors(stamp_ns: int, sensors: SensorModel | None, readings: Vector | None) -> list[tuple[str, Any]]:
+    """(topic, message) of every sensor message of step k (railmpc_msgs_py.contract.sensor_topics), with the
+    variances of `sensors`; none without sensors or readings."""
+    if sensors is None or readings is None:
+        return []
+    names, sigma = sensors.config.names, sensors.sigma
+    out: list[tuple[str, Any]] = []
+    for topic, slots in sensor_topics(names):
+        if topic == DEFLECTION_TOPIC:
+            joints = [CATALOGUE[names[i]][1] for i in slots]
+            out.append((topic, encode_deflections(stamp_ns, joints, readings[list(slots)])))
+        else:
+            i = slots[0]
+            out.append((topic, encode_imu(stamp_ns, CATALOGUE[names[i]][1], readings[i], float(sigma[i]) ** 2)))
+    return out
+
+
+def decode_sensor(msg: Any, topic: str, names: tuple[str, ...], slots: tuple[int, ...]) -> tuple[int, Vector]:
+    """(stamp, values) of one sensor message of the set `names` (`slots`: the readings it carries)."""
+    if topic == DEFLECTION_TOPIC:
+        return decode_deflections(msg, [CATALOGUE[names[i]][1] for i in slots], topic)
+    return decode_imu(msg, CATALOGUE[names[slots[0]]][1], topic)
+
+
+class SensorInput:
+    """The controller's side of the sensor topics: each message decoded into its frame
+    (railmpc_core.loop.sensor_frame.SensorFrames); a message that breaks the contract is noted and leaves
+    NaN in its slots, so the frame is refused by the screen downstream, never used."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
+        self.names = names
+        self.topics = sensor_topics(names)
+        self.frames = SensorFrames(tuple(slots for _, slots in self.topics))
+
+    def take(self, index: int, msg: Any, note: Callable[[MessageError], None]) -> list[tuple[int, Vector]]:
+        """The frames message `index` completes: (stamp, s[k])."""
+        topic, slots = self.topics[index]
+        try:
+            stamp = message_stamp(msg, topic)
+        except MessageError as err:
+            note(err)
+            return []
+        try:
+            values: Vector | None = decode_sensor(msg, topic, self.names, slots)[1]
+        except MessageError as err:
+            note(err)
+            values = None
+        return self.frames.add(stamp, index, values)
+
+
+def message_stamp(msg: Any, source: str) -> int:
+    """The stamp of a stamped message (header.stamp), MessageError when it has none or a bad one."""
+    header = getattr(msg, "header", None)
+    if header is None:
+        raise MessageError(source, "type", f"{type(msg).__name__} has no header")
+    return time_to_ns(header.stamp, source)
 
 
 def encode_step(stamp: int, run: RunDescriptor) -> Header:

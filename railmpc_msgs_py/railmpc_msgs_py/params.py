@@ -119,3 +119,24 @@ def declare(
     node.add_on_set_parameters_callback(callback)
     node.add_post_set_parameters_callback(post)
     return values
+
+
+# The sensor set, shared by the sim (which publishes it) and the controller (which estimates from it).
+SENSOR_PARAMS = (
+    ParamSpec("sensors", "", "sensor set and noise YAML (empty: the core's shipped set)", read_only=True),
+    ParamSpec("sensor_noise", "", "noise level of the sensor file: ideal | typical | poor (empty: the file's)",
+              read_only=True, choices=("", "ideal", "typical", "poor")),
+    ParamSpec("sensor_seed", -1, "sensor-noise seed (-1: the file's)", read_only=True, low=-1, high=2**31 - 1),
+)
+
+
+def sensor_config(p: Any, source: str) -> Any:
+    """The core's SensorConfig from the SENSOR_PARAMS values in `p`."""
+    from dataclasses import replace
+
+    from railmpc_core.sensors import load_sensors
+
+    config = load_sensors(p["sensors"] or None)
+    if p["sensor_noise"]:
+        config = config.with_level(p["sensor_noise"], f"{source} parameter 'sensor_noise'")
+    return config if int(p["sensor_seed"]) < 0 else replace(config, seed=int(p["sensor_seed"]))

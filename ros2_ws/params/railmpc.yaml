@@ -31,10 +31,15 @@ sim:
     cpu_latency_us: 0  # CPU wake-up latency requested from the kernel (PM QoS, /dev/cpu_dma_latency) while the node runs, us (-1: leave the idle policy alone) [-1, 1000000]. read-only.
     cpu_affinity: ""  # the CPUs every thread of the process may run on, as taskset -c lists them (e.g. 1 or 0,2-3; empty: all). read-only.
     publish_suspension: true  # publish /railmpc/vehicle/suspension every step. read-only.
+    publish_sensors: false  # publish the sensor readings (Imu per accelerometer, deflection JointState) every step. read-only.
+    sensors: ""  # sensor set and noise YAML (empty: the core's shipped set). read-only.
+    sensor_noise: ""  # noise level of the sensor file: ideal | typical | poor (empty: the file's). read-only.
+    sensor_seed: -1  # sensor-noise seed (-1: the file's) [-1, 2147483647]. read-only.
     output_dir: ""  # write sim_run.npz and sim_summary.json here at the end (empty: a new folder sim-<date>-<time> in the working directory). read-only.
     exit_when_done: true  # exit after the last step. read-only.
     diagnostics_period: 1.0  # period of /diagnostics, s [0.05, 60.0]. read-only.
     min_vehicle_subscribers: 1  # step 0 waits until the vehicle topic has this many matched subscribers (2: controller and recorder) [0, 100]. read-only.
+    min_sensor_subscribers: 1  # with publish_sensors: step 0 waits until each sensor topic has this many matched subscribers [0, 100]. read-only.
     min_suspension_subscribers: 0  # step 0 waits until the suspension topic has this many matched subscribers (1 with a recorder) [0, 100]. read-only.
 
 controller:
@@ -44,6 +49,11 @@ controller:
     mode: "lockstep"  # lockstep or realtime (the MPC solves out of process in realtime). read-only.
     skyhook_gain: 80000.0  # skyhook damping per end, N s/m [0.0, 10000000.0]. read-only.
     skyhook_corner_hz: 0.1  # practical skyhook corner, Hz (0: ideal) [0.0, 100.0]. read-only.
+    state_source: "full"  # full: the state from /railmpc/vehicle; estimated: a Kalman filter on the sensor topics only. read-only.
+    delay_model: "line"  # estimated: the filter's trailing input, line (delay line) or white. read-only.
+    sensors: ""  # sensor set and noise YAML (empty: the core's shipped set). read-only.
+    sensor_noise: ""  # noise level of the sensor file: ideal | typical | poor (empty: the file's). read-only.
+    sensor_seed: -1  # sensor-noise seed (-1: the file's) [-1, 2147483647]. read-only.
     driver: "topic"  # actuator driver (entry point in railmpc.actuator_drivers). read-only.
     max_force: 50000.0  # force clamp per actuator, N [1.0, 1000000.0].
     max_slew_rate: 20000000.0  # force slew-rate limit, N/s [1.0, 1000000000000.0].

@@ -1,12 +1,11 @@
 """sim node: the core's plant side (railmpc_core.loop) on the graph's topics.
 
-At step k it publishes m[k] on /railmpc/vehicle (then /railmpc/step with the run's descriptor, /clock,
-/railmpc/vehicle/suspension) and advances with the command answering m[k] and the track sample w[k]:
+At step k it publishes the sensor readings s[k] (``publish_sensors``), m[k] on /railmpc/vehicle, then
+/railmpc/step, /clock, /railmpc/vehicle/suspension; it advances with the command answering m[k] and w[k]:
 the arithmetic of `railmpc simulate --engine step`, so a lock-step run equals it to the bit. The rules
 (lock-step handshake, real-time ticks, timeouts, late and stale inputs, faults) are the core's
 `LockstepStepper` and `RealtimeTicker`; this node decodes, calls them, publishes what they return, and
 asks the operating system for what a 1 kHz loop needs (railmpc_msgs_py.runtime.RealtimeTuning).
-
 At the end it writes sim_run.npz and sim_summary.json into ``output_dir`` and logs one line with the
 counts; it exits 0 after a complete run, 1 when the run stopped with a fault or never connected.
 """
@@ -25,7 +24,8 @@ from railmpc_core.loop.plant_run import PlantRun, StepOutput
 from railmpc_core.loop.realtime import RealtimeLimits, RealtimeTicker
 from railmpc_core.loop.samples import Rejections
 from railmpc_core.params import load_params
-from railmpc_msgs_py.params import declare
+from railmpc_core.sensors import SensorModel
+from railmpc_msgs_py.params import declare, sensor_config
 from railmpc_msgs_py.runtime import (
     HotLoop,
     RealtimeTuning,
@@ -56,9 +56,9 @@ class SimNode(Node):
         self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         vehicle = load_params(p["vehicle_params"] or None)
         source = f"node '{NODE_NAME}' parameter 'duration'"
-        self.plant = PlantRun.for_vehicle(
-            vehicle, p["duration"], self.mode, time.monotonic, source, c.ACTUATOR_TOPIC, c.TRACK_TOPIC
-        )
+        self.plant = PlantRun.for_vehicle(vehicle, p["duration"], self.mode, time.monotonic, source,
+                                          c.ACTUATOR_TOPIC, c.TRACK_TOPIC)
+        self.sensors = SensorModel(vehicle, sensor_config(p, f"node '{NODE_NAME}'")) if p["publish_sensors"] else None
         self.stepper: LockstepStepper | RealtimeTicker
         if self.mode == "lockstep":
             timeouts = LockstepTimeouts(p["lockstep_command_timeout"], p["track_timeout"], c.RESEND_PERIOD)
@@ -69,11 +69,14 @@ class SimNode(Node):
         self.done = False
         self.lock = threading.RLock()  # the hot loop's thread and the executor's (timers)
         self.rejections = Rejections(self.get_logger())
-        self.pub = hot_publishers(self, (c.VEHICLE_TOPIC, c.SUSPENSION_TOPIC, c.STEP_TOPIC, c.CLOCK_TOPIC))
+        sensor_topics = [] if self.sensors is None else c.sensor_topics(self.plant.with_sensors(self.sensors).names)
+        topics = (c.VEHICLE_TOPIC, c.SUSPENSION_TOPIC, c.STEP_TOPIC, c.CLOCK_TOPIC, *(t for t, _ in sensor_topics))
+        self.pub = hot_publishers(self, topics)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         # m[0] waits for the controller, and for a recorder when one is awaited (railmpc up --record)
         awaited = [(self.pub[c.VEHICLE_TOPIC], p["min_vehicle_subscribers"]),
-                   (self.pub[c.SUSPENSION_TOPIC], p["min_suspension_subscribers"])]
+                   (self.pub[c.SUSPENSION_TOPIC], p["min_suspension_subscribers"]),
+                   *((self.pub[t], p["min_sensor_subscribers"]) for t, _ in sensor_topics)]
         self.start_gate = SubscriberGate(awaited, settle=awaited[0][1] > 1 or awaited[1][1] > 0)
         # the per-step inputs go through the hot loop (railmpc_msgs_py.runtime.HotLoop) on a node of their own
         self.hot = HotLoop.beside(self)
@@ -116,6 +119,8 @@ class SimNode(Node):
         """Each step's messages (the vehicle first: it is on the critical path); the end of the run."""
         for out in outputs:
             stamp = out.stamp_ns
+            for topic, msg in m.encode_sensors(stamp, self.sensors, out.readings):  # an estimating controller's
+                self.pub[topic].publish(msg)
             self.pub[c.VEHICLE_TOPIC].publish(m.encode_vehicle(stamp, out.measurement))
             if out.announce:
                 self.pub[c.STEP_TOPIC].publish(m.encode_step(stamp, self.plant.run))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from railmpc_core.graph import MODES
 from railmpc_core.loop.lockstep import LockstepTimeouts
 from railmpc_core.loop.realtime import RealtimeLimits
-from railmpc_msgs_py.params import ParamSpec
+from railmpc_msgs_py.params import SENSOR_PARAMS, ParamSpec
 from railmpc_msgs_py.runtime import AFFINITY_PARAM, CPU_LATENCY_PARAM, PRIORITY_PARAM
 
 LOCKSTEP, REALTIME = LockstepTimeouts(), RealtimeLimits()
@@ -48,6 +48,9 @@ PARAMS = (
     CPU_LATENCY_PARAM,
     AFFINITY_PARAM,
     ParamSpec("publish_suspension", True, "publish /railmpc/vehicle/suspension every step", read_only=True),
+    ParamSpec("publish_sensors", False, "publish the sensor readings (Imu per accelerometer, deflection JointState) "
+              "every step", read_only=True),
+    *SENSOR_PARAMS,
     ParamSpec(
         "output_dir",
         "",
@@ -61,6 +64,14 @@ PARAMS = (
         "min_vehicle_subscribers",
         1,
         "step 0 waits until the vehicle topic has this many matched subscribers (2: controller and recorder)",
+        read_only=True,
+        low=0,
+        high=100,
+    ),
+    ParamSpec(
+        "min_sensor_subscribers",
+        1,
+        "with publish_sensors: step 0 waits until each sensor topic has this many matched subscribers",
         read_only=True,
         low=0,
         high=100,

@@ -1,13 +1,13 @@
 """The controller side's per-sample logic: a measurement in, the safe force out, everything counted.
 
-For each measurement m[k] (stamp t_k, already decoded): the stamp must be on the sample grid and not
-older than the newest one; a repeated stamp (the lock-step sim re-asking) re-sends the command already
-computed for it, so the controller is stepped exactly once per sample. Otherwise u[k] =
-controller.step(m[k]) goes through the safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew,
-watchdog, latched e-stop) to the driver. `values()` gives the diagnostics: the gain path of the last
-step and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age, step time, deadline
-misses, and the safety layer's counters.
-"""
+For each measurement m[k] (stamp t_k, already decoded): the stamp must be on the sample grid and not older
+than the newest one; a repeated stamp (the lock-step sim re-asking) re-sends the command already computed
+for it, so the controller is stepped exactly once per sample. Otherwise u[k] = controller.step(m[k]) goes
+through the safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew, watchdog, latched e-stop) to
+the driver. For an estimated-state controller m[k] is the frame of sensor readings s[k], and its filter
+predicts with the force the safety layer let through. `values()` gives the diagnostics: the gain path of the
+last step and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age, step time, deadline
+misses, and the safety layer's counters. """
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 
 from railmpc_core.arrays import Vector
 from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.estimated import ScreenedEstimator
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.loop.safety import SafeActuator
 from railmpc_core.loop.samples import SampleClock, StampGuard
@@ -41,6 +42,7 @@ class ControlLoop:
         self.source, self.timer = source, timer
         self.guard = StampGuard(source)
         self.reporter = controller if isinstance(controller, ReportsGainPath) else None
+        self.estimator = controller if isinstance(controller, ScreenedEstimator) else None
         self.linear_steps: Counter[GainPath] = Counter()
         self.steps = 0
         self.deadline_misses = 0
@@ -55,6 +57,8 @@ class ControlLoop:
             return self.safety.command(stamp_ns, cached[1]) if cached is not None and cached[0] == stamp_ns else None
         t0 = self.timer()
         u = self.safety.command(stamp_ns, self.controller.step(m))
+        if self.estimator is not None:
+            self.estimator.inner.applied(u)
         self.steps += 1
         if self.reporter is None:
             self.linear_steps[GainPath.LINEAR] += 1
@@ -85,5 +89,6 @@ class ControlLoop:
             "gain_age": 0 if self.reporter is None else self.reporter.gain_age,
             **{f"path_{p}": n for p, n in sorted(counts.items())},
             "deadline_misses": self.deadline_misses,
+            **({} if self.estimator is None else self.estimator.values()),
             **self.safety.values(),
         }

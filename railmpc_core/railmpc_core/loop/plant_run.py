@@ -23,6 +23,7 @@ from railmpc_core.loop.samples import InputError, SampleClock, StampGuard
 from railmpc_core.measurement import DEFLECTIONS, N_MEASUREMENTS, STATE
 from railmpc_core.params import VehicleParams
 from railmpc_core.plant import Plant
+from railmpc_core.sensors import SensorConfig, SensorModel
 from railmpc_core.track import n_samples
 from railmpc_core.vehicle import N_INPUTS, deflection_rates, discrete_model
 
@@ -56,6 +57,7 @@ class StepOutput:
     deflection_rate: Vector
     applied: Vector
     announce: bool
+    readings: Vector | None = None  # s[k] of the sensor set (railmpc_core.sensors), when the sim has one
 
     @property
     def deflection(self) -> Vector:
@@ -84,6 +86,22 @@ class PlantRun:
         self.fault: str | None = None  # why the run stopped early
         self.t_first: float | None = None  # when the first step completed
         self.t_last: float | None = None
+        self.sensors: SensorModel | None = None  # set by `with_sensors`
+        self.readings: tuple[int, Vector] | None = None  # (k, s[k]): drawn once per step, re-sent as is
+
+    def with_sensors(self, sensors: SensorModel) -> SensorConfig:
+        """Report the readings of `sensors` with every step (its noise stream restarts); their configuration."""
+        sensors.reset()
+        self.sensors = sensors
+        return sensors.config
+
+    def _readings(self, k: int) -> Vector | None:
+        if self.sensors is None:
+            return None
+        if self.readings is None or self.readings[0] != k:
+            p = self.plant
+            self.readings = (k, self.sensors.read(p.x, p.u_prev, p.w_prev))
+        return self.readings[1]
 
     @classmethod
     def for_vehicle(cls, vehicle: VehicleParams, duration: float, mode: str, now: Clock, source: str,
@@ -123,7 +141,8 @@ class PlantRun:
         self.m_rec[k] = m
         self.pub_time[k] = self.now()
         self.published_k = k
-        return StepOutput(k, self.clock.stamp(k), m, self.rate_x @ m[STATE], self.plant.u_prev, announce)
+        rate = self.rate_x @ m[STATE]
+        return StepOutput(k, self.clock.stamp(k), m, rate, self.plant.u_prev, announce, self._readings(k))
 
     def advance(self, u: Vector, w: Vector) -> None:
         """x[k+1] = A x[k] + B1 w[k] + B2 u[k]; records u[k], w[k]."""
