@@ -234,7 +234,7 @@ def decode_imu(msg: Any, frame: str, source: str) -> tuple[int, Vector]:
     if not isinstance(msg, Imu):
         raise MessageError(source, "type", f"expected sensor_msgs/Imu, got {type(msg).__name__}")
     if msg.header.frame_id != frame:
-        raise MessageError(source, "frame", f"Imu.header.frame_id = {msg.header.frame_id!r}, expected {frame!r}")
+        raise MessageError(source, "names", f"Imu.header.frame_id = {msg.header.frame_id!r}, expected {frame!r}")
     stamp = time_to_ns(msg.header.stamp, source)
     return stamp, _vector([msg.linear_acceleration.z], 1, source, "Imu.linear_acceleration.z")
 

@@ -141,3 +141,39 @@ def test_param_spec_checks() -> None:
     assert d.floating_point_range[0].from_value == 1.0 and not d.read_only
     mode = ParamSpec("mode", "lockstep", "run mode", read_only=True, choices=c.MODES)
     assert "not one of: lockstep, realtime" in str(mode.check("fast", "n")) and mode.descriptor().read_only
+
+
+def test_sensor_messages_round_trip_with_the_noise_models_covariance():
+    from railmpc_core.params import load_params
+    from railmpc_core.sensors import SensorModel, load_sensors
+    from railmpc_msgs_py.convert import decode_sensor, encode_sensors
+
+    sensors = SensorModel(load_params(), load_sensors())
+    readings = np.array([0.1, -0.2, 0.3, -0.4, 0.005, -0.006])
+    msgs = encode_sensors(7_000_000, sensors, readings)
+    assert [t for t, _ in msgs] == [t for t, _ in c.sensor_topics(sensors.config.names)]
+    decoded = [decode_sensor(msg, t, sensors.config.names, slots)
+               for (t, msg), (_, slots) in zip(msgs, c.sensor_topics(sensors.config.names), strict=True)]
+    assert all(stamp == 7_000_000 for stamp, _ in decoded)
+    assert np.concatenate([v for _, v in decoded]).tolist() == readings.tolist()
+    imu = msgs[0][1]
+    assert imu.header.frame_id == "body_leading" and imu.orientation_covariance[0] == -1.0
+    assert imu.linear_acceleration_covariance[8] == sensors.sigma[0] ** 2
+    assert list(msgs[-1][1].name) == ["leading_secondary", "trailing_secondary"]
+    assert encode_sensors(7_000_000, None, readings) == []
+
+
+def test_an_imu_from_the_wrong_place_or_with_nan_is_refused():
+    from railmpc_core.params import load_params
+    from railmpc_core.sensors import SensorModel, load_sensors
+    from railmpc_msgs_py.convert import MessageError, decode_imu, encode_sensors
+
+    sensors = SensorModel(load_params(), load_sensors())
+    topic, msg = encode_sensors(0, sensors, np.zeros(6))[0]
+    with pytest.raises(MessageError, match="frame_id = 'body_leading', expected 'bogie_leading'"):
+        decode_imu(msg, "bogie_leading", topic)
+    msg.linear_acceleration.z = float("nan")
+    with pytest.raises(MessageError, match="not finite"):
+        decode_imu(msg, "body_leading", topic)
+    with pytest.raises(MessageError, match="not finite"):
+        encode_sensors(0, sensors, np.array([np.nan, 0, 0, 0, 0, 0]))

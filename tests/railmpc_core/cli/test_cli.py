@@ -72,3 +72,18 @@ def test_bad_params_file_via_cli(tmp_path):
     bad.write_text("body_mass: 1\n")
     proc = run("predict", "--params", str(bad), check=False)
     assert proc.returncode == 2 and f"{bad}: missing parameter(s)" in proc.stderr
+
+
+def test_predict_with_estimated_state_reports_the_estimation_error_per_state():
+    data = json.loads(run("predict", "--controller", "skyhook", "--state-source", "estimated", "--delay-model",
+                          "white", "--speed", "400", "--json").stdout)
+    assert data["controller"] == "skyhook-ideal-estimated"
+    assert set(data["estimation_error"]) >= {"body_vertical_velocity", "trailing_primary_deflection"}
+    assert all(v > 0 for v in data["estimation_error"].values())
+
+
+def test_a_bad_sensor_option_is_one_line_naming_it():
+    proc = run("simulate", "--controller", "mpc", "--state-source", "estimated", "--sensors", "/nonexistent.yaml",
+               check=False)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "/nonexistent.yaml: cannot read sensor file" in proc.stderr
