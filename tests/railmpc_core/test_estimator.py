@@ -39,8 +39,8 @@ def test_the_default_sensor_set_is_observable():
     assert observability(load_params(), load_sensors().names).observable
 
 
-def test_a_centre_accelerometer_alone_cannot_see_pitch():
-    # By symmetry the centre acceleration (F_l + F_r)/mv carries no antisymmetric (pitch) motion.
+def test_a_centre_accelerometer_alone_cannot_see_antisymmetric_motion():
+    # By symmetry the centre acceleration (F_l + F_r)/mv carries no antisymmetric motion (pitch, antiphase bogies).
     obs = observability(load_params(), ("body_centre_accel",))
     assert not obs.observable
     with pytest.raises(ConfigError, match="body_centre_accel: NOT observable"):
