@@ -1,11 +1,11 @@
 """sim node: the core's plant side (railmpc_core.loop) on the graph's topics.
 
-Step k publishes m[k] on /railmpc/vehicle (then /railmpc/step with the run's descriptor, /clock,
-/railmpc/vehicle/suspension) and advances with the force answering m[k] (``force_source``: the command on
-/railmpc/actuator, or the measured force on /railmpc/actuator/measured) and w[k], as `railmpc simulate
---engine step` does. The rules (handshake, ticks, timeouts, late inputs, faults, the actuator's own
-defences) are the core's; this node decodes, calls them and publishes what they return. At the end it
-writes sim_run.npz and sim_summary.json into ``output_dir``, logs one line, and exits 0 (complete) or 1.
+Step k publishes the sensor readings s[k] (``publish_sensors``), m[k] on /railmpc/vehicle, /railmpc/step
+(the run's descriptor), /clock and /railmpc/vehicle/suspension, and advances with the force answering m[k]
+(``force_source``: the command on /railmpc/actuator, or the measured force on /railmpc/actuator/measured)
+and w[k], as `railmpc simulate --engine step` does. The rules (handshake, ticks, timeouts, faults, the
+actuator's own defences) are the core's; this node decodes, calls them and publishes what they return. At
+the end it writes sim_run.npz and sim_summary.json into ``output_dir``, logs one line, exits 0 or 1.
 """
 
 from __future__ import annotations
@@ -17,10 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from railmpc_core.errors import EXIT_FAILED, EXIT_OK
-from railmpc_core.loop.guard import ActuatorRating
-from railmpc_core.loop.lockstep import LockstepStepper, LockstepTimeouts
-from railmpc_core.loop.plant_run import PlantRun, StepOutput
-from railmpc_core.loop.realtime import RealtimeLimits, RealtimeTicker
+from railmpc_core.loop.lockstep import LockstepStepper
+from railmpc_core.loop.plant_run import StepOutput
+from railmpc_core.loop.realtime import RealtimeTicker
 from railmpc_core.loop.samples import Rejections
 from railmpc_core.params import load_params
 from railmpc_msgs_py.params import declare
@@ -41,7 +40,7 @@ from rclpy.utilities import ok as ros_ok
 
 from railmpc_msgs_py import contract as c
 from railmpc_msgs_py import convert as m
-from sim_node.params import PARAMS
+from sim_node.params import FORCE_TOPICS, PARAMS, plant_side
 from sim_node.realtime import run_realtime
 
 NODE_NAME = "sim"
@@ -54,26 +53,18 @@ class SimNode(Node):
         self.mode: str = p["mode"]
         self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.mode == "realtime", self.get_logger())
         vehicle = load_params(p["vehicle_params"] or None)
-        source = f"node '{NODE_NAME}' parameter 'duration'"
-        rating = ActuatorRating(p["actuator_max_force"], p["actuator_slew_rate"])  # the actuator's own
-        # the forces applied: the controller's commands, or what the actuators measured (hardware in the loop)
-        self.force_topic = c.ACTUATOR_TOPIC if p["force_source"] == "command" else c.ACTUATOR_MEASURED_TOPIC
-        self.plant = PlantRun.for_vehicle(vehicle, p["duration"], self.mode, time.monotonic, source, self.force_topic,
-                                          c.TRACK_TOPIC, rating)
-        self.stepper: LockstepStepper | RealtimeTicker
-        if self.mode == "lockstep":
-            timeouts = LockstepTimeouts(p["lockstep_command_timeout"], p["track_timeout"], c.RESEND_PERIOD)
-            self.stepper = LockstepStepper(self.plant, timeouts, c.STEP_EVERY)
-        else:
-            limits = RealtimeLimits(p["command_timeout"], p["track_hold"])
-            self.stepper = RealtimeTicker(self.plant, limits, c.STEP_EVERY)
+        self.force_topic = FORCE_TOPICS[p["force_source"]]  # commands, or what the actuators measured (HIL)
+        self.plant, self.stepper, self.sensors = plant_side(p, vehicle, self.force_topic)
         self.done = False
         self.lock = threading.RLock()  # the hot loop's thread and the executor's (timers)
         self.rejections = Rejections(self.get_logger())
-        self.pub = hot_publishers(self, (c.VEHICLE_TOPIC, c.SUSPENSION_TOPIC, c.STEP_TOPIC, c.CLOCK_TOPIC))
+        sensor_topics = [] if self.sensors is None else c.sensor_topics(self.plant.with_sensors(self.sensors).names)
+        topics = (c.VEHICLE_TOPIC, c.SUSPENSION_TOPIC, c.STEP_TOPIC, c.CLOCK_TOPIC, *(t for t, _ in sensor_topics))
+        self.pub = hot_publishers(self, topics)
         self.pub_diag = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS_TOPIC, c.DIAGNOSTICS_QOS)
         awaited = [(self.pub[c.VEHICLE_TOPIC], p["min_vehicle_subscribers"]),
-                   (self.pub[c.SUSPENSION_TOPIC], p["min_suspension_subscribers"])]
+                   (self.pub[c.SUSPENSION_TOPIC], p["min_suspension_subscribers"]),
+                   *((self.pub[t], p["min_sensor_subscribers"]) for t, _ in sensor_topics)]
         self.start_gate = SubscriberGate(awaited, settle=awaited[0][1] > 1 or awaited[1][1] > 0)  # m[0] waits for them
         self.hot = HotLoop.beside(self)  # the per-step inputs, taken on a node of their own (railmpc_msgs_py.runtime)
         self.sub_track = self.hot.subscribe(c.JointState, c.TRACK_TOPIC, self.on_track, c.TRACK_QOS)
@@ -122,6 +113,8 @@ class SimNode(Node):
         """Each step's messages (the vehicle first: it is on the critical path); the end of the run."""
         for out in outputs:
             stamp = out.stamp_ns
+            for topic, msg in m.encode_sensors(stamp, self.sensors, out.readings):  # an estimating controller's
+                self.pub[topic].publish(msg)
             self.pub[c.VEHICLE_TOPIC].publish(m.encode_vehicle(stamp, out.measurement))
             if out.announce:
                 self.pub[c.STEP_TOPIC].publish(m.encode_step(stamp, self.plant.run))

@@ -1,13 +1,22 @@
-"""The sim node's parameters (declared by sim_node.node; ros2_ws/params/railmpc.yaml is generated from them)."""
+"""The sim node's parameters (declared by sim_node.node; ros2_ws/params/railmpc.yaml is generated from them),
+and the core objects they build."""
 
 from __future__ import annotations
 
+import time
+from typing import Any
+
 from railmpc_core.graph import MODES
 from railmpc_core.loop.guard import ActuatorRating
-from railmpc_core.loop.lockstep import LockstepTimeouts
-from railmpc_core.loop.realtime import RealtimeLimits
-from railmpc_msgs_py.params import ParamSpec
+from railmpc_core.loop.lockstep import LockstepStepper, LockstepTimeouts
+from railmpc_core.loop.plant_run import PlantRun
+from railmpc_core.loop.realtime import RealtimeLimits, RealtimeTicker
+from railmpc_core.params import VehicleParams
+from railmpc_core.sensors import SensorModel
+from railmpc_msgs_py.params import SENSOR_PARAMS, ParamSpec, sensor_config
 from railmpc_msgs_py.runtime import AFFINITY_PARAM, CPU_LATENCY_PARAM, PRIORITY_PARAM
+
+from railmpc_msgs_py import contract as c
 
 LOCKSTEP, REALTIME, RATING = LockstepTimeouts(), RealtimeLimits(), ActuatorRating()
 FORCE_SOURCES = ("command", "measured")
@@ -77,6 +86,9 @@ PARAMS = (
     CPU_LATENCY_PARAM,
     AFFINITY_PARAM,
     ParamSpec("publish_suspension", True, "publish /railmpc/vehicle/suspension every step", read_only=True),
+    ParamSpec("publish_sensors", False, "publish the sensor readings (Imu per accelerometer, deflection JointState) "
+              "every step", read_only=True),
+    *SENSOR_PARAMS,
     ParamSpec(
         "output_dir",
         "",
@@ -95,6 +107,14 @@ PARAMS = (
         high=100,
     ),
     ParamSpec(
+        "min_sensor_subscribers",
+        1,
+        "with publish_sensors: step 0 waits until each sensor topic has this many matched subscribers",
+        read_only=True,
+        low=0,
+        high=100,
+    ),
+    ParamSpec(
         "min_suspension_subscribers",
         0,
         "step 0 waits until the suspension topic has this many matched subscribers (1 with a recorder)",
@@ -103,3 +123,24 @@ PARAMS = (
         high=100,
     ),
 )
+
+
+FORCE_TOPICS = {"command": c.ACTUATOR_TOPIC, "measured": c.ACTUATOR_MEASURED_TOPIC}
+
+
+def plant_side(
+    p: dict[str, Any], vehicle: VehicleParams, force_topic: str
+) -> tuple[PlantRun, LockstepStepper | RealtimeTicker, SensorModel | None]:
+    """The core's plant side the parameters describe: the run (with the actuator's own rating), its stepper
+    for the mode, and the sensor model when the sim publishes sensor readings."""
+    rating = ActuatorRating(p["actuator_max_force"], p["actuator_slew_rate"])
+    plant = PlantRun.for_vehicle(vehicle, p["duration"], p["mode"], time.monotonic, "node 'sim' parameter 'duration'",
+                                 force_topic, c.TRACK_TOPIC, rating)
+    stepper: LockstepStepper | RealtimeTicker
+    if p["mode"] == "lockstep":
+        timeouts = LockstepTimeouts(p["lockstep_command_timeout"], p["track_timeout"], c.RESEND_PERIOD)
+        stepper = LockstepStepper(plant, timeouts, c.STEP_EVERY)
+    else:
+        stepper = RealtimeTicker(plant, RealtimeLimits(p["command_timeout"], p["track_hold"]), c.STEP_EVERY)
+    sensors = SensorModel(vehicle, sensor_config(p, "node 'sim'")) if p["publish_sensors"] else None
+    return plant, stepper, sensors

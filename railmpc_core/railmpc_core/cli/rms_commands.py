@@ -11,6 +11,7 @@ from typing import Any
 
 from railmpc_core.actuated import Actuated
 from railmpc_core.actuator import ActuatorParams, parse_actuator
+from railmpc_core.arrays import Vector
 from railmpc_core.cli.common import (
     add_controller_options,
     add_vehicle_options,
@@ -19,18 +20,21 @@ from railmpc_core.cli.common import (
     emit,
     finite_float,
     seed,
+    sensor_config,
     vehicle_params,
 )
 from railmpc_core.controllers.actuator_aware import actuator_aware_mpc
 from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.estimated import ScreenedEstimator
 from railmpc_core.controllers.mpc import mpc_config_from_args
 from railmpc_core.errors import ConfigError
 from railmpc_core.params import VehicleParams
-from railmpc_core.predict import predict_rms
+from railmpc_core.predict import predict_estimated, predict_rms
 from railmpc_core.report import DEFAULT_BATCHES, DEFAULT_SKIP, RmsResult, format_table, rms_span
+from railmpc_core.sensors import SensorModel
 from railmpc_core.simulate import ENGINES, simulate
 from railmpc_core.track import TRACK_KINDS, make_track
-from railmpc_core.vehicle import discrete_model
+from railmpc_core.vehicle import STATE_NAMES, discrete_model
 
 
 def designed(name: str, args: argparse.Namespace, p: VehicleParams) -> Controller:
@@ -43,15 +47,32 @@ def designed(name: str, args: argparse.Namespace, p: VehicleParams) -> Controlle
 
 
 def predicted(name: str, args: argparse.Namespace) -> RmsResult:
+    return predicted_with_error(name, args)[0]
+
+
+def predicted_with_error(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str, float] | None]:
+    """The exact RMS, and with --state-source estimated the estimation-error RMS per state (SI)."""
     p = vehicle_params(args)
-    linear = designed(name, args, p).linear_form()
+    controller = designed(name, args, p)
+    actuator = args.actuator
+    if isinstance(controller, ScreenedEstimator):
+        no_actuator(actuator)
+        pred = predict_estimated(controller.inner, p, sensor_config(args).sigma(p.sample_time))
+        return pred.rms, error_json(pred.estimation_error)
+    linear = controller.linear_form()
     if linear is None:
         raise ConfigError(f"--controller {name}: no linear form to analyse")
-    actuator = args.actuator
     if actuator is not None and not (math.isinf(actuator.rate_limit) and math.isinf(actuator.rating)):
         raise ConfigError(f"--actuator {actuator.describe()}: a rate limit or rating is not linear; predict models "
                           "the lag, the delay and the noise only (simulate models them all)")
-    return predict_rms(linear, p, actuator)
+    return predict_rms(linear, p, actuator), None
+
+
+def no_actuator(actuator: ActuatorParams | None) -> None:
+    """--state-source estimated runs behind ideal actuators only (the filter's model has no actuator states)."""
+    if actuator is not None and actuator != ActuatorParams():
+        raise ConfigError(f"--actuator {actuator.describe()} with --state-source estimated: the estimator's model "
+                          "has no actuator states; use --actuator ideal")
 
 
 def with_actuator(controller: Controller, args: argparse.Namespace, dt: float) -> Controller:
@@ -60,6 +81,11 @@ def with_actuator(controller: Controller, args: argparse.Namespace, dt: float) -
     if actuator is None or actuator == ActuatorParams():
         return controller
     return Actuated(controller, actuator, dt)
+
+
+def error_json(rms: Vector) -> dict[str, float]:
+    """The estimation-error RMS per state, keyed by state name (units of vehicle.STATE_UNITS)."""
+    return {name: float(value) for name, value in zip(STATE_NAMES, rms, strict=True)}
 
 
 class ProgressBar:
@@ -86,12 +112,20 @@ def simulated(name: str, args: argparse.Namespace) -> tuple[RmsResult, dict[str,
     p = vehicle_params(args)
     check_run_span(args.duration, args.skip, p.sample_time)
     track = make_track(args.track, p, args.duration, args.seed)
-    controller = with_actuator(designed(name, args, p), args, p.sample_time)
+    base = designed(name, args, p)
+    sensors = None
+    if isinstance(base, ScreenedEstimator):
+        no_actuator(args.actuator)
+        sensors = SensorModel(p, sensor_config(args))
+    controller = with_actuator(base, args, p.sample_time)
     start = time.perf_counter()
-    run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"))
+    run = simulate(controller, discrete_model(p), track, args.engine, ProgressBar(f"simulate {name}"), sensors)
     elapsed = time.perf_counter() - start
     info: dict[str, Any] = {"engine": run.engine, "steps": len(track), "seconds": elapsed, "track": track.description,
                             "actuator": (args.actuator or ActuatorParams()).describe()}
+    if run.estimates is not None:
+        err, half = run.estimation_error(args.skip)
+        info["estimation_error"], info["estimation_error_ci95"] = error_json(err), error_json(half)
     stats = getattr(controller, "stats", None)
     if callable(stats):  # the LMI-MPC: which path produced each sample's gain
         info["controller_stats"] = stats()
@@ -127,8 +161,13 @@ def check_run_span(duration: float, skip: float, dt: float) -> None:
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    result = predicted(args.controller, args).to_json()
-    emit(args, result, format_table([(f"{args.controller} (predicted)", result)]))
+    rms, error = predicted_with_error(args.controller, args)
+    result = rms.to_json()
+    table = format_table([(f"{args.controller} (predicted)", result)])
+    if error is not None:
+        result["estimation_error"] = error
+        table += "\nestimation error RMS: " + ", ".join(f"{k} {v:.3g}" for k, v in error.items())
+    emit(args, result, table)
     return 0
 
 

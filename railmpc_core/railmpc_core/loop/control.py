@@ -3,13 +3,14 @@
 For each measurement m[k] (stamp t_k, already decoded): the stamp must be on the sample grid, not
 older than the newest one and not far ahead of it (railmpc_core.loop.samples.AheadLimit: MAX_AHEAD samples
 plus twice the wall time since the newest, so one message stamped far in the future is rejected, not
-adopted); a repeated stamp (the lock-step sim re-asking) re-sends the command already
-computed for it, so the controller is stepped exactly once per sample. Otherwise u[k] =
-controller.step(m[k]) goes through the safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew,
-watchdog, latched e-stop) to the driver. `values()` gives the diagnostics: the gain path of the last
-step and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age (last and largest),
-the median and 99th percentile of the LMI-MPC's SDP solve times (once there is one), step time, deadline misses, and the
-safety layer's counters.
+adopted); a repeated stamp (the lock-step sim re-asking) re-sends the command already computed for it, so
+the controller is stepped exactly once per sample. Otherwise u[k] = controller.step(m[k]) goes through the
+safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew, watchdog, latched e-stop) to the driver.
+For an estimated-state controller m[k] is the frame of sensor readings s[k], and its filter predicts with
+the force the safety layer let through. `values()` gives the diagnostics: the gain path of the last step
+and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age (last and largest), the
+median and 99th percentile of the LMI-MPC's SDP solve times (once there is one), step time, deadline
+misses, and the safety layer's counters.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 
 from railmpc_core.arrays import Vector
 from railmpc_core.controllers.base import Controller
+from railmpc_core.controllers.estimated import ScreenedEstimator
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.loop.safety import SafeActuator
 from railmpc_core.loop.samples import AheadLimit, SampleClock, StampGuard
@@ -51,6 +53,7 @@ class ControlLoop:
         self.source, self.timer = source, timer
         self.guard = StampGuard(source, AheadLimit(MAX_AHEAD, clock.dt_ns))
         self.reporter = controller if isinstance(controller, ReportsGainPath) else None
+        self.estimator = controller if isinstance(controller, ScreenedEstimator) else None
         self.linear_steps: Counter[GainPath] = Counter()
         self.steps = 0
         self.deadline_misses = 0
@@ -65,6 +68,8 @@ class ControlLoop:
             return self.safety.command(stamp_ns, cached[1]) if cached is not None and cached[0] == stamp_ns else None
         t0 = self.timer()
         u = self.safety.command(stamp_ns, self.controller.step(m))
+        if self.estimator is not None:
+            self.estimator.inner.applied(u)
         self.steps += 1
         if self.reporter is None:
             self.linear_steps[GainPath.LINEAR] += 1
@@ -105,5 +110,6 @@ class ControlLoop:
             **self._solve_percentiles(),
             **{f"path_{p}": n for p, n in sorted(counts.items())},
             "deadline_misses": self.deadline_misses,
+            **({} if self.estimator is None else self.estimator.values()),
             **self.safety.values(),
         }
