@@ -10,7 +10,7 @@ from railmpc_core.params import load_params
 from railmpc_core.sensors import load_sensors
 from scipy.linalg import solve_discrete_are
 
-FAST = {"speed": 400.0}  # a short delay line (48 samples) keeps the filter design fast
+FAST = {"speed": 200.0}  # a short delay line (96 samples) keeps the filter design fast
 
 
 @pytest.mark.parametrize("delay_model", ["white", "line"])

@@ -89,14 +89,14 @@ def test_estimated_state_mpc_with_ideal_sensors_is_within_5_percent_of_full_stat
 
 
 def test_estimated_state_prediction_agrees_with_a_simulation_within_its_95_percent_intervals():
-    # A short delay line (speed 400 m/s) keeps this affordable; the README's 300 s run is at the vehicle's speed.
+    # A short delay line (speed 200 m/s, the top of the parameter range) keeps this affordable; the README's 300 s run is at the vehicle's speed.
     from railmpc_core.predict import predict_estimated
     from railmpc_core.sensors import SensorModel
     from railmpc_core.simulate import simulate
     from railmpc_core.track import random_track
     from railmpc_core.vehicle import discrete_model
 
-    p = load_params().with_overrides(speed=400.0)
+    p = load_params().with_overrides(speed=200.0)
     controller, sensors = estimated_controller("skyhook", p, "poor")
     pred = predict_estimated(controller.inner, p, sensors.sigma(p.sample_time)).rms
     run = simulate(controller, discrete_model(p), random_track(p, 60.0, seed=4), sensors=SensorModel(p, sensors))
@@ -109,7 +109,7 @@ def test_estimated_state_prediction_agrees_with_a_simulation_within_its_95_perce
 def test_noisier_sensors_cost_ride_quality_and_estimation_accuracy():
     from railmpc_core.predict import predict_estimated
 
-    p = load_params().with_overrides(speed=400.0)
+    p = load_params().with_overrides(speed=200.0)
     results = []
     for level in ("typical", "poor"):
         controller, sensors = estimated_controller("mpc", p, level)

@@ -85,7 +85,7 @@ def test_an_estimated_state_run_is_reproducible_from_its_track_and_sensor_seeds(
     from railmpc_core.sensors import SensorModel, load_sensors
     from railmpc_core.track import random_track
 
-    p = load_params().with_overrides(speed=400.0)
+    p = load_params().with_overrides(speed=200.0)
     sensors = load_sensors()
     controller = make_controller("skyhook", p, ControllerOptions(state_source="estimated", sensors=sensors))
     track = random_track(p, 1.0, seed=3)

@@ -76,7 +76,7 @@ def test_bad_params_file_via_cli(tmp_path):
 
 def test_predict_with_estimated_state_reports_the_estimation_error_per_state():
     data = json.loads(run("predict", "--controller", "skyhook", "--state-source", "estimated", "--delay-model",
-                          "white", "--speed", "400", "--json").stdout)
+                          "white", "--speed", "200", "--json").stdout)
     assert data["controller"] == "skyhook-ideal-estimated"
     assert set(data["estimation_error"]) >= {"body_vertical_velocity", "trailing_primary_deflection"}
     assert all(v > 0 for v in data["estimation_error"].values())

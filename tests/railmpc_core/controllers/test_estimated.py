@@ -10,7 +10,7 @@ from railmpc_core.sensors import SensorModel, load_sensors
 from railmpc_core.track import random_track
 from railmpc_core.vehicle import discrete_model
 
-FAST = {"speed": 400.0}  # a short delay line keeps the filter design fast
+FAST = {"speed": 200.0}  # a short delay line keeps the filter design fast
 
 
 def screened(name, p, level="typical", **options):
