@@ -1,6 +1,6 @@
 """Helpers for tests that start railmpc nodes as real processes on real DDS (nothing mocked).
 
-Each test takes a ROS_DOMAIN_ID of its own from `next_domain()` (this suite's range 120-169; other
+Each test takes a ROS_DOMAIN_ID of its own from `next_domain()` (this suite's range 10-169; other
 suites use other ranges) and LOCALHOST discovery. `Probe` is an in-test rclpy node in its own context
 (same domain) to publish, subscribe and call services while the graph runs.
 """
@@ -26,12 +26,13 @@ WS = ROOT / "ros2_ws"
 PARAMS_YAML = WS / "params" / "railmpc.yaml"
 VENV = Path(sys.prefix)
 PACKAGES = {"track": "track_node", "sim": "sim_node", "controller": "controller_node"}
-_DOMAINS = itertools.count(120 + (os.getpid() % 3) * 16)
+RUNNER_DOMAINS = {77, 78}  # the Makefile's and CI's own ROS_DOMAIN_ID
+_DOMAINS = (d for d in itertools.count(10 + (os.getpid() % 3) * 16) if d not in RUNNER_DOMAINS)
 
 
 def next_domain() -> int:
     domain = next(_DOMAINS)
-    assert domain <= 169, "railmpc graph tests ran out of their ROS_DOMAIN_ID range 120-169"
+    assert domain <= 169, "railmpc graph tests ran out of their ROS_DOMAIN_ID range 10-169"
     return domain
 
 

@@ -103,7 +103,7 @@ def test_a_dead_actuator_process_ends_the_run_at_once(tmp_path: Path) -> None:
         if up.poll() is None:
             up.kill()
     assert up.returncode == 1 and time.monotonic() - t_kill < 20.0
-    assert "actuator exited early" in err
+    assert "actuator was killed by SIGKILL" in err
     summary = json.loads(out)
     assert summary["exit_codes"]["actuator"] == -9 and summary["steps"] < 60000  # killed: the run stopped short
 
