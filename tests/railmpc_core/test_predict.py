@@ -89,7 +89,8 @@ def test_estimated_state_mpc_with_ideal_sensors_is_within_5_percent_of_full_stat
 
 
 def test_estimated_state_prediction_agrees_with_a_simulation_within_its_95_percent_intervals():
-    # A short delay line (speed 200 m/s, the top of the parameter range) keeps this affordable; the README's 300 s run is at the vehicle's speed.
+    # A short delay line (speed 200 m/s, the top of the parameter range) keeps this affordable; the README's
+    # 300 s run is at the vehicle's speed.
     from railmpc_core.predict import predict_estimated
     from railmpc_core.sensors import SensorModel
     from railmpc_core.simulate import simulate
