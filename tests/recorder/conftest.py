@@ -13,8 +13,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 VENV = Path(sys.prefix)
 
-# Domain ids 180-229 are the recorder tests' own (other suites use other ranges); one per test.
-_DOMAINS = itertools.count(180 + (os.getpid() % 5) * 10)
+# Domain ids 170-232 are the recorder tests' own (other suites use other ranges); one per test.
+_DOMAINS = itertools.count(170 + (os.getpid() % 2) * 8)
 
 
 @pytest.fixture
@@ -22,8 +22,8 @@ def ros_env() -> dict[str, str]:
     """Environment for a ROS process of one test: loopback discovery, a domain of its own, the venv prefix."""
     env = dict(os.environ)
     domain = next(_DOMAINS)
-    if domain > 229:
-        pytest.fail("recorder tests ran out of their ROS_DOMAIN_ID range 180-229")
+    if domain > 232:
+        pytest.fail("recorder tests ran out of their ROS_DOMAIN_ID range 170-232")
     prefixes = [str(VENV)] + [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p and p != str(VENV)]
     env.update(
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
