@@ -23,8 +23,6 @@ import yaml
 
 from railmpc_core.errors import ConfigError
 
-DEFAULT_PARAMS_NAME = "railmpc_core/data/vehicle.yaml"
-
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -142,21 +140,26 @@ def params_from_mapping(data: Any, source: str) -> VehicleParams:
     return VehicleParams(**values)
 
 
-def load_params(path: str | Path | None = None) -> VehicleParams:
-    """Load and validate a parameter file; None loads the default set shipped with the package."""
+def read_yaml(path: str | Path | None, shipped: str, what: str) -> tuple[Any, str]:
+    """The YAML document of `path` (None: the package's data file `shipped`) and the name of its source; a
+    ConfigError naming the file when it cannot be read, is not UTF-8 or is not valid YAML."""
     if path is None:
-        text = resources.files("railmpc_core").joinpath("data/vehicle.yaml").read_text()
-        source = DEFAULT_PARAMS_NAME
+        text, source = resources.files("railmpc_core").joinpath(shipped).read_text(), f"railmpc_core/{shipped}"
     else:
         source = str(path)
         try:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as exc:
-            raise ConfigError(f"{source}: cannot read parameter file ({exc.strerror})") from None
+            raise ConfigError(f"{source}: cannot read {what} file ({exc.strerror})") from None
         except UnicodeDecodeError as exc:
             raise ConfigError(f"{source}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text), source
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: not valid YAML ({exc})") from None
+
+
+def load_params(path: str | Path | None = None) -> VehicleParams:
+    """Load and validate a parameter file; None loads the default set shipped with the package."""
+    data, source = read_yaml(path, "data/vehicle.yaml", "parameter")
     return params_from_mapping(data, source)

@@ -15,16 +15,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.errors import ConfigError
-from railmpc_core.params import VehicleParams
+from railmpc_core.params import VehicleParams, read_yaml
 from railmpc_core.vehicle import (
     I_BOGIE_VEL_L,
     I_BOGIE_VEL_R,
@@ -34,7 +32,6 @@ from railmpc_core.vehicle import (
     continuous_model,
 )
 
-DEFAULT_SENSORS_NAME = "railmpc_core/data/sensors.yaml"
 NOISE_LEVELS = ("ideal", "typical", "poor")
 ACCELEROMETER, DEFLECTION = "accelerometer", "deflection"
 # name -> (kind, the frame it sits on: the Imu frame_id or the JointState joint name)
@@ -177,16 +174,5 @@ def sensors_from_mapping(data: Any, source: str) -> SensorConfig:
 
 def load_sensors(path: str | Path | None = None) -> SensorConfig:
     """Load and validate a sensor file; None loads the shipped default (data/sensors.yaml)."""
-    if path is None:
-        text, source = resources.files("railmpc_core").joinpath("data/sensors.yaml").read_text(), DEFAULT_SENSORS_NAME
-    else:
-        source = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"{source}: cannot read sensor file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML ({exc})") from None
+    data, source = read_yaml(path, "data/sensors.yaml", "sensor")
     return sensors_from_mapping(data, source)
