@@ -80,13 +80,16 @@ def bounded_real_margin(form: LmiFormulation, alpha2: float, Q: Matrix, F: Matri
 @dataclass(frozen=True)
 class ScaledCertificate:
     """A point of Theorem 3.1 feasible at x: the scaled variables t v of an iterate v, t = `t`, with
-    objective `alpha2` = c t ah (SI)."""
+    objective `alpha2` = c t ah (SI); `cap` = c t_max ah, the largest alpha^2 at which (19)-(20) hold on
+    the ray t v (CertifiedGain.cap of its gain)."""
 
     t: float
     alpha2: float
+    cap: float
 
 
-def certify_iterate(form: LmiFormulation, problem: LmiProblem, v: Vector, x: Vector) -> ScaledCertificate | None:
+def certify_iterate(form: LmiFormulation, problem: LmiProblem, v: Vector, x: Vector,
+                    tol: float = BOUNDED_REAL_TOL) -> ScaledCertificate | None:
     """The smallest t with t v feasible for (17h)-(20h) at x, for any iterate v (ah, Qh, Yh) of the scaled
     problem (`problem`: its blocks in LmiFormulation.blocks order, (17h), -(18h), (19h)..., (20h)...; only ah,
     Qh, -(18h) and the off-diagonal parts B_j of (19h), (20h) are read); None when no t > 0 makes it
@@ -97,16 +100,18 @@ def certify_iterate(form: LmiFormulation, problem: LmiProblem, v: Vector, x: Vec
     (20h) are I)::
 
         (17h) at x:  t >= t_min = om^2 / ah + |L^-1 xi(x)|^2
-        (18h):       -(18h)(v) >= 0, to BOUNDED_REAL_TOL (1 + largest |entry|), as for `certify`
+        (18h):       -(18h)(v) >= 0, to tol (1 + largest |entry|): BOUNDED_REAL_TOL as for `certify`, or
+                     0 (railmpc_core.lmi.inloop.ITERATE_TOL: positive definite by its Cholesky factor)
         (19h)/(20h): [[I, t B_j], [t B_j', t Qh]] >= 0  <=>  t <= 1 / lambda_max(B_j Qh^-1 B_j')
 
-    with B_j = h_j Yh resp. e_j (Ah Qh + B2zh Yh); the point returned is t = t_min (the least cost)."""
+    with B_j = h_j Yh resp. e_j (Ah Qh + B2zh Yh); the point returned is t = t_min (the least cost), with the
+    bound t_max of (19h)/(20h)."""
     flat = problem.flat_at(v)
-    t = kernels.scaled_certificate(flat, problem.layout, form.n, form.om, form.xi(x), BOUNDED_REAL_TOL)
+    t, t_max = kernels.scaled_certificate(flat, problem.layout, form.n, form.om, form.xi(x), tol)
     if not (math.isfinite(t) and t > 0):
         return None
-    ah = float(flat[problem.layout[0, 0] + problem.layout[0, 1] + 1])  # (17h)[1, 1]
-    return ScaledCertificate(t, form.scaling.c * t * ah)
+    ca = form.scaling.c * float(flat[problem.layout[0, 0] + problem.layout[0, 1] + 1])  # c (17h)[1, 1] = c ah
+    return ScaledCertificate(t, ca * t, ca * t_max)
 
 
 @dataclass(frozen=True)

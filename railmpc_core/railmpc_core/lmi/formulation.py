@@ -160,12 +160,17 @@ class LmiFormulation:
     def unpack(self, v: Vector) -> tuple[float, Matrix, Matrix]:
         """(ah, Qh, Yh) from the variable vector."""
         n, nu = self.n, self.nu
-        qh = np.zeros((n, n))
-        rows, cols = self._qidx  # lower triangle, column-major
-        qh[rows, cols] = v[1:1 + self.n_q]
-        qh = qh + np.tril(qh, -1).T
+        qh = v[self._qfull].reshape(n, n)
         yh = v[1 + self.n_q:].reshape(nu, n)
         return float(v[0]), qh, yh
+
+    @functools.cached_property
+    def _qfull(self) -> NDArray[np.intp]:
+        """The position in v of each entry of Qh (row-major; both triangles)."""
+        rows, cols = self._qidx
+        full = np.empty((self.n, self.n), dtype=np.intp)
+        full[rows, cols] = full[cols, rows] = 1 + np.arange(self.n_q)
+        return full.ravel()
 
     @functools.cached_property
     def _qidx(self) -> tuple[NDArray[np.intp], NDArray[np.intp]]:

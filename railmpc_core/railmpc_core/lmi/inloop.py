@@ -1,18 +1,26 @@
 """Theorem 3.1 at x[k] within the sample: a real-time iteration of the IPM, certified at x[k].
 
 Instead of a full solve per sample, `InLoopSolver.step(x)` runs at most `budget` predictor-corrector
-iterations of railmpc_core.lmi.ipm from the previous sample's last primal-dual iterate (only (17h) depends
-on the state, through xi, so the iterate of x[k-1] is a near-optimal start for x[k]), then certifies the
-result at x[k] by scaling (railmpc_core.lmi.certified.certify_iterate): t v with the smallest t that makes
-(17h) hold at x[k], kept only if (18h)-(20h) hold there too. So whatever it returns is a feasible point of
-(17)-(20) at x[k] with its own Q and alpha^2, and alpha^2 is the cost it guarantees; how close that is to
-the optimum of a full solve is measured (`railmpc bench lmi`, key in_loop), not assumed. When it is not
-certified the caller takes the next certified choice (railmpc_core.controllers.mpc_realtime).
+iterations of the IPM (railmpc_core.lmi.ipm, one compiled iteration each) from the previous sample's last
+primal-dual iterate (only (17h) depends
+on the state, through xi, so the iterate of x[k-1] is a near-optimal start for x[k]) and certifies every
+iterate, the start included, at x[k] by scaling (the check of railmpc_core.lmi.certified.certify_iterate,
+with (18h) checked without tolerance, ITERATE_TOL): t v with the smallest t that makes (17h) hold at x[k],
+kept only if (18h)-(20h) hold there too. So whatever it returns is
+a feasible point of (17)-(20) at x[k] with its own Q and alpha^2, and alpha^2 is the cost it guarantees;
+how close that is to the optimum of a full solve is measured (`railmpc bench lmi`, key in_loop), not
+assumed. When it is not certified the caller takes the next certified choice
+(railmpc_core.controllers.mpc_realtime).
+
+The iterations, the certificates and the stopping tests of one sample are one compiled call
+(railmpc_core.lmi.ipm_step.track); with a time limit, one call per iteration with the clock read between
+(so at least one iteration runs whatever the limit).
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,29 +28,36 @@ import numpy as np
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import IpmBackend
-from railmpc_core.lmi.certified import ScaledCertificate, certify_iterate
 from railmpc_core.lmi.config import DEFAULT_INLOOP_BUDGET
-from railmpc_core.lmi.ipm import WarmPoint
+from railmpc_core.lmi.ipm import STEP_FRACTION
+from railmpc_core.lmi.ipm_step import TRACK_BUDGET, TRACK_FAILED, run_track
 
 GAP = 1e-3  # stop early once the certified alpha^2 is within this of the dual bound
+# -(18h) of a certified iterate: positive definite by its Cholesky factor, no tolerance. An interior iterate
+# satisfies (18h) strictly (its smallest eigenvalue is > 0 on the bench states), and a tolerance of the SDP's
+# own size (certified.BOUNDED_REAL_TOL, relative to the largest entry, ~1e3 here) would accept points whose
+# alpha^2 lies below the optimum.
+ITERATE_TOL = 0.0
 
 
 @dataclass(frozen=True)
 class InLoopGain:
     """u = F x (2 x 10, SI) at a point of Theorem 3.1 feasible at x: alpha^2 (SI), Q (10 x 10, SI) scaled so
     that (17) holds at x; gap: alpha^2 / (c dobj) - 1, the distance to the dual bound (an upper bound on the
-    relative suboptimality, to the dual residual); iterations: IPM iterations spent this sample."""
+    relative suboptimality, to the dual residual); iterations: IPM iterations spent this sample; cap: the largest
+    alpha^2 at which (19)-(20) hold for Q = alpha^2 P^-1, P = alpha^2 Q^-1 (railmpc_core.lmi.certified)."""
 
     F: Matrix
     alpha2: float
     Q: Matrix
     gap: float
     iterations: int
+    cap: float
 
 
 class InLoopSolver:
     """At most `budget` IPM iterations per sample along the closed-loop trajectory (module docstring),
-    stopping as soon as the iterate is certified at x within `gap` of the dual bound."""
+    stopping as soon as an iterate is certified at x within `gap` of the dual bound."""
 
     def __init__(self, backend: IpmBackend, budget: int = DEFAULT_INLOOP_BUDGET, gap: float = GAP,
                  source: str = "in-loop solver") -> None:
@@ -50,42 +65,47 @@ class InLoopSolver:
             raise ConfigError(f"{source}: budget = {budget!r} must be at least 1 IPM iteration")
         self.backend, self.budget, self.gap = backend, budget, float(gap)
         self.form = backend.form
-        self.warm: WarmPoint | None = None
-        self.step(np.full(self.form.n, 1e-3))  # compiles the certificate's kernel now, not inside a sample
+        p = backend.problem
+        # the iterate (v, S, Z) and its residuals, carried from sample to sample in place
+        self.v, self.s, self.z = np.empty(p.m), np.empty(p.N), np.empty(p.N)
+        self.rp, self.rd = np.empty(p.N), np.empty(p.m)
+        self.prev, self.info = np.ones(2), np.empty(5)
+        self.state = np.zeros(3, dtype=np.intp)
+        self.best, self.vbest = np.zeros(5), np.empty(p.m)
+        self.warm = False
+        self.step(np.full(self.form.n, 1e-3))  # compiles (or loads) the loop now, not inside a sample
         self.reset()
 
     def reset(self) -> None:
         """Start the next step from the solver's fixed start (the x0 = 0 iterate)."""
-        self.warm = None
+        self.warm = False
 
     def step(self, x: Vector) -> InLoopGain | None:
-        """The in-loop gain at x, or None when the iterate is not certified at x (or the step failed)."""
-        form, problem = self.form, self.backend.problem
+        """The in-loop gain at x, or None when no iterate is certified at x (or a step failed)."""
+        form, problem, backend = self.form, self.backend.problem, self.backend
         problem.set_f0(0, form.f0_blocks_for(x)[0])
-        start = self.warm if self.warm is not None else self.backend.start()
-        c = form.scaling.c
-        found: list[tuple[ScaledCertificate, float, Vector]] = []  # the certified iterates, newest last
-
-        def accept(v: Vector, dobj: float) -> bool:
-            cert = certify_iterate(form, problem, v, x)
-            if cert is None:
-                return False
-            gap = cert.alpha2 / (c * dobj) - 1.0 if dobj > 0 else math.inf
-            found.append((cert, gap, v.copy()))
-            return gap <= self.gap
-
-        r = problem.solve(tol=self.backend.tol, max_iter=self.budget, warm=start, keep_last=True, accept=accept,
-                          time_limit_s=self.backend.time_limit_s)
-        if r.status == "numerical_error" or r.warm is None or not math.isfinite(float(r.v @ r.v)):
-            self.warm = None
+        if not self.warm:
+            start = backend.start()
+            self.v[:], self.s[:], self.z[:] = start.v, start.S, start.Z
+        self.state[:] = (0, -1, -1)  # (the first iteration of a sample does not read prev)
+        self.best[3] = 0.0
+        limit = backend.time_limit_s
+        t_end = math.inf if limit is None else time.perf_counter() + limit
+        xi = form.xi(x)
+        while True:
+            budget = self.budget if limit is None else min(self.budget, int(self.state[0]) + 1)
+            status = run_track(problem.step_data, self.v, self.s, self.z, self.rp, self.rd, self.prev, self.info,
+                               self.state, self.best, self.vbest, budget, backend.tol, STEP_FRACTION, self.gap,
+                               problem.f0, problem.f0_norm, problem.q_norm, problem.layout, form.n, form.om, xi,
+                               ITERATE_TOL)
+            if budget == self.budget or status != TRACK_BUDGET or time.perf_counter() > t_end:
+                break
+        self.warm = status != TRACK_FAILED and math.isfinite(float(self.v @ self.v))
+        if self.best[3] == 0.0:  # an iterate certified before a failed step is still certified at x
             return None
-        self.warm = r.warm
-        if r.status != "accepted":
-            accept(r.v, r.dobj)
-        if not found:
-            return None
-        cert, gap, v = found[-1]
-        _, q, _, f = form.physical(*form.unpack(v))
+        t, ah, gap, t_max = (float(b) for b in self.best[[0, 1, 2, 4]])
+        _, q, _, f = form.physical(*form.unpack(self.vbest))
         if not np.isfinite(f).all():
             return None
-        return InLoopGain(f, cert.alpha2, cert.t * q, gap, r.iterations)
+        ca = form.scaling.c * ah
+        return InLoopGain(f, ca * t, t * q, gap, int(self.state[0]), ca * t_max)

@@ -33,16 +33,18 @@ of forming it:
                   + [kron(V_s'ZU_t, U_s'WV_t) + kron(V_s'WU_t, U_s'ZV_t)] K
 
   (from tr(U_s E_i V_s' W U_t E_j V_t' Z) etc.), i.e. products of the small matrices C_b'WC_b and C_b'ZC_b
-  with C_b = [U_1 V_1 .. U_T V_T], summed over blocks and term pairs by two matrix products, then gathered
-  to the variables by the duplication pattern of X (the upper triangle; the lower one by symmetry). For
-  this LMI that is ~0.5 Mflop instead of ~10 (tests check it against the dense formula).
+  with C_b = [U_1 V_1 .. U_T V_T], summed over blocks and term pairs by matrix products, then gathered
+  to the variables by the duplication pattern of X (the upper triangle; the lower one by symmetry). Both
+  sums are symmetric under the exchange of the two factors' index pairs (the term pairs (s, t) and (t, s)
+  are transposes of each other), so only half of each is formed: ~0.3 Mflop for this LMI instead of ~10
+  (tests check it against the dense formula).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,7 +52,7 @@ import scipy.sparse
 from numpy.typing import NDArray
 
 from railmpc_core.arrays import Matrix, Vector
-from railmpc_core.lmi.ipm_step import STEP_OK, StepData, run_step
+from railmpc_core.lmi.ipm_step import DRES_FACTOR, STEP_OK, StepData, run_step
 from railmpc_core.lmi.ipm_step import schur as step_schur
 
 
@@ -99,7 +101,7 @@ class MatrixStructure:
 
 
 PAD = 2
-DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibility and gap decide)
+STEP_FRACTION = 0.95  # of the largest step keeping S, Z positive definite (0.98, 0.99 need more iterations)
 STALL_STEPS, STALL_STEP, STALL_PRES = 3, 0.2, 1e-4  # stall_exit: primal steps below STALL_STEP in a row (on the
 # bench states: infeasible ones reach 3 after 8-9 iterations, feasible ones never 2)
 
@@ -240,24 +242,36 @@ class LmiProblem:
 
     @staticmethod
     def _gather_map(st: MatrixStructure) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-        """Schur entry (u, w) of the matrix variables (upper triangle) = sum of the raw products p1 = A13'B13
-        (c c x r r) and p2 = A24'B24 (c r x r c) at the vec positions of u and w (module docstring): the
-        positions in the raw buffer (a zero at its end where a variable has one position only), rows, cols."""
+        """Schur entry (u, w) of the matrix variables (upper triangle) = sum of the raw products P1 (c c x r r)
+        and P2 (c r x r c) at the vec positions of u and w (module docstring): the positions in the raw buffer
+        (a zero at its end where a variable has one position only), rows, cols. The raw buffer holds the
+        halves the symmetry of the Kronecker sums leaves (railmpc_core.lmi.ipm_step._schur):
+        P1[(i, j), (a, b)] = P1[(j, i), (b, a)] and P2[(i, b), (a, j)] = P2[(j, a), (b, i)], kept for i <= j."""
         r, c = st.shape
-        rc = r * c
         nx = len(st.index)
         iu, iw = np.triu_indices(nx)
         keep = st.index[iu] <= st.index[iw]
         iu, iw = iu[keep], iw[keep]
-        zero = 2 * rc * rc  # index of a zero at the end of the raw buffer
+        n1 = c * (c + 1) // 2 * r * r
+        zero = n1 + c * (c + 1) // 2 * r * r  # index of a zero at the end of the raw buffer
+
+        def tri(i: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.intp]:  # row (i, j), i <= j, of P1
+            out: NDArray[np.intp] = i * c - i * (i - 1) // 2 + j - i
+            return out
+
+        def p2(i: NDArray[np.intp], b: NDArray[np.intp], a: NDArray[np.intp], j: NDArray[np.intp]) -> NDArray[np.intp]:
+            out: NDArray[np.intp] = n1 + r * r * (i * c - i * (i - 1) // 2) + b * (c - i) * r + (j - i) * r + a
+            return out  # i <= j
+
         idx = []
         for pu in (st.pos[iu, 0], st.pos[iu, 1]):
             for pw in (st.pos[iw, 0], st.pos[iw, 1]):
                 i, a = pu // r, pu % r  # row (i, a): X[a, i]
                 j, b = pw // r, pw % r  # column of P1: (j, b); of P2: X[b, j] -> (b, j) with b < r, j < c
                 missing = (pu < 0) | (pw < 0)
-                i1 = (i * c + j) * r * r + a * r + b
-                i2 = rc * rc + (i * r + b) * rc + a * c + j
+                low = i <= j
+                i1 = tri(np.minimum(i, j), np.maximum(i, j)) * r * r + np.where(low, a * r + b, b * r + a)
+                i2 = np.where(low, p2(i, b, a, j), p2(j, a, b, i))
                 idx += [np.where(missing, zero, i1), np.where(missing, zero, i2)]
         return (np.array(idx, dtype=np.intp), st.index[iu].astype(np.intp), st.index[iw].astype(np.intp))
 
@@ -303,16 +317,12 @@ class LmiProblem:
         return out
 
     # --- the solve --------------------------------------------------------------------------------------
-    def solve(self, tol: float = 1e-9, max_iter: int = 60, step_fraction: float = 0.95,
+    def solve(self, tol: float = 1e-9, max_iter: int = 60, step_fraction: float = STEP_FRACTION,
               time_limit_s: float | None = None, init: float = 3.0, warm: WarmPoint | None = None,
               warm_mu: float = 0.0, log: list[tuple[float, ...]] | None = None, stall_exit: bool = False,
-              sign_exit: float = 0.0, keep_last: bool = False,
-              accept: Callable[[Vector, float], bool] | None = None) -> IpmResult:
+              sign_exit: float = 0.0) -> IpmResult:
         """Solve from S = Z = init I, v = 0, or from `warm` (an earlier iterate). With warm_mu > 0 the result
-        carries the first iterate with mu <= warm_mu * mu_0, a well-centred start for a nearby problem;
-        with keep_last it carries the last iterate (the real-time iteration's point for the next sample).
-        accept(v, dobj): asked after every step; True stops with status "accepted" (an early stop decided
-        by the caller, e.g. a certified point within a gap of the dual bound dobj).
+        carries the first iterate with mu <= warm_mu * mu_0, a well-centred start for a nearby problem.
         log: if given, (mu, pres, dres, gap, step_p, step_d, ...) of every iteration is appended.
         stall_exit: stop with status "stalled" (and the iterate in `warm`, to resume from) when the primal
         residual stops decreasing (STALL_STEPS primal steps in a row below STALL_STEP while the relative
@@ -336,9 +346,6 @@ class LmiProblem:
             if n_iter == 0:
                 mu0 = pr.mu
             n_iter += 1
-            if accept is not None and n_iter > 1 and accept(it.v, pr.dobj):
-                status = "accepted"
-                break
             if warm_mu > 0 and captured is None and pr.mu <= warm_mu * mu0:
                 captured = it.warm_point()
             sign = pr.sign(tol, sign_exit)
@@ -364,8 +371,6 @@ class LmiProblem:
                 break
             if log is not None:
                 log.append((pr.mu, pr.pres, pr.dres, pr.gap, *(float(x) for x in it.info)))
-        if keep_last:
-            captured = it.warm_point()
         return IpmResult(v=it.v, status=status, iterations=n_iter, pobj=pr.pobj, dobj=pr.dobj, pres=pr.pres,
                          dres=pr.dres, warm=captured)
 
@@ -441,7 +446,7 @@ class _Iterate:
 
 
 def solve_lmi(q: Vector, blocks: Sequence[LmiBlock], tol: float = 1e-9, max_iter: int = 60,
-              step_fraction: float = 0.95, time_limit_s: float | None = None, init: float = 3.0) -> IpmResult:
+              step_fraction: float = STEP_FRACTION, time_limit_s: float | None = None, init: float = 3.0) -> IpmResult:
     """Solve (P)/(D) to relative gap and residuals <= tol; see the module docstring.
 
     Stops with status "timeout" once time_limit_s (wall clock, checked each iteration) has passed.

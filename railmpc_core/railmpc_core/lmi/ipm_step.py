@@ -11,9 +11,9 @@ flat buffers, the CSR forms of the operator and its adjoint, the Kronecker struc
 3. Mehrotra's predictor and corrector (two solves of M dv = b, each with one step of iterative refinement);
 4. the step lengths: the fraction of the largest step keeping S and Z positive definite, from the smallest
    eigenvalue of L^-1 dS L^-T (Householder tridiagonalisation, Sturm bisection), at most 1. A step is 1
-   whenever lambda_min >= -fraction, so a block is tested first by one Cholesky factor of L^-1 dS L^-T - lam I
-   (lam: the smallest eigenvalue found so far, at first -fraction) and only reduced and bisected when that
-   fails; bisection stops at 1e-10 relative (the step fraction leaves 5 %);
+   whenever lambda_min >= -fraction, so a block is tested first by one Cholesky factor of dS - lam S (lam: the
+   smallest eigenvalue found so far, at first -fraction; positive definite iff lambda_min > lam), and only
+   transformed, reduced and bisected when that fails; bisection stops at 1e-10 relative (the step fraction leaves 5 %);
 5. the step: v += a_p dv, S += a_p dS, Z += a_d dZ, rp *= 1 - a_p, rd = q - <F, Z>.
 
 The arithmetic is ipm's, so the iterates are its own to round-off; what is gone is the ~20 numpy calls per
@@ -37,12 +37,15 @@ from railmpc_core.lmi.kernels import (
     _smallest_eig_below,
     _tridiagonal,
     csr_matvec,
+    scaled_certificate,
 )
 
 _jit = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
 Index = NDArray[np.intp]
 
 STEP_OK, STEP_FACTOR_FAILED, STEP_NOT_FINITE = 0, 1, 2
+TRACK_ACCEPTED, TRACK_OPTIMAL, TRACK_BUDGET, TRACK_FAILED = 0, 1, 2, 3
+DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibility and gap decide)
 
 
 @dataclass
@@ -107,14 +110,26 @@ def inverse_factors(s: Vector, z: Vector, boff: Index, bn: Index, cs: Vector, cz
 
 
 @_jit
+def _any_nonzero(x: Vector, o: int, n: int) -> bool:  # pragma: no cover - compiled
+    """Whether x[o:o + n] has a nonzero entry."""
+    for i in range(o, o + n):
+        if x[i] != 0.0:
+            return True
+    return False
+
+
+@_jit
 def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], r: int, c: int,
            cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index,
            cols: Index, dense: Index, fdense: Matrix, m: int) -> Matrix:  # pragma: no cover - compiled
     """M_ij = <F_i, W F_j Z>, symmetric (module docstring of railmpc_core.lmi.ipm for the Kronecker formula)."""
     out = np.zeros((m, m))
     width = r + c
-    a1t, b1 = np.empty((c * c, 2 * n_pairs)), np.empty((2 * n_pairs, r * r))
-    a2t, b2 = np.empty((c * r, 2 * n_pairs)), np.empty((2 * n_pairs, r * c))
+    # P1 = A1'B1 with the rows (a, b) of A1' for a <= b only, P2 = A2'B2 by row blocks i against the column
+    # blocks j >= i (B2' stored by column block): the other halves repeat these (LmiProblem._gather_map)
+    n1, n2 = c * (c + 1) // 2, 2 * n_pairs
+    a1t, b1 = np.empty((n1, n2)), np.empty((n2, r * r))
+    a2t, b2t = np.empty((c * r, n2)), np.empty((c * r, n2))
     for i in range(boff.shape[0]):
         o, n, nt = boff[i], bn[i], bterms[i]
         cb = cmat[coff[i]:coff[i] + n * nt * width].reshape((n, nt * width))
@@ -131,16 +146,22 @@ def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index
                         for b in range(r):
                             b1[t * n_pairs + p, a * r + b] = sub[a, b]
                         for b in range(c):
-                            b2[t * n_pairs + p, a * c + b] = sub[a, r + b]
+                            b2t[b * r + a, t * n_pairs + p] = sub[a, r + b]
+                    row = 0
                     for a in range(c):
-                        for b in range(c):
-                            a1t[a * c + b, (1 - t) * n_pairs + p] = sub[r + a, r + b]
+                        for b in range(a, c):
+                            a1t[row, (1 - t) * n_pairs + p] = sub[r + a, r + b]
+                            row += 1
                         for b in range(r):
                             a2t[a * r + b, (1 - t) * n_pairs + p] = sub[r + a, b]
-    rc = r * c
-    raw = np.zeros(2 * rc * rc + 1)
-    raw[:rc * rc] = (a1t @ b1).ravel()
-    raw[rc * rc:2 * rc * rc] = (a2t @ b2).ravel()
+    size1 = n1 * r * r
+    raw = np.zeros(2 * size1 + 1)
+    raw[:size1] = (a1t @ b1).ravel()
+    at = size1
+    for i in range(c):
+        blk = a2t[i * r:(i + 1) * r] @ b2t[i * r:].T
+        raw[at:at + blk.size] = blk.ravel()
+        at += blk.size
     for i in range(rows.shape[0]):
         acc = 0.0
         for j in range(gather.shape[0]):
@@ -152,7 +173,10 @@ def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index
         fj = fdense[jj]
         for i in range(boff.shape[0]):
             o, n = boff[i], bn[i]
-            _block(g, o, n)[:, :] = _block(w, o, n) @ _block(fj, o, n) @ _block(z, o, n)
+            if _any_nonzero(fj, o, n * n):
+                _block(g, o, n)[:, :] = _block(w, o, n) @ _block(fj, o, n) @ _block(z, o, n)
+            else:  # a block the variable does not enter (ah: the constraint blocks)
+                g[o:o + n * n] = 0.0
         csr_matvec(fd[0], fd[1], fd[2], g, col)
         jd = dense[jj]
         out[:, jd] = col
@@ -201,19 +225,21 @@ def _factor_schur(mat: Matrix, lo: Matrix) -> bool:  # pragma: no cover - compil
 
 
 @_jit
-def step_length(ci: Vector, d: Vector, boff: Index, bn: Index, fraction: float) -> float:  # pragma: no cover
-    """min(1, fraction / -lambda_min) over the blocks, lambda_min of ci_b d_b ci_b' (1 when >= -fraction)."""
+def step_length(x: Vector, ci: Vector, d: Vector, boff: Index, bn: Index, fraction: float) -> float:  # pragma: no cover
+    """min(1, fraction / -lambda_min) over the blocks, lambda_min of ci_b d_b ci_b' with ci_b = chol(x_b)^-1 (1 when
+    >= -fraction). lambda_min > lam iff d_b - lam x_b is positive definite, so each block is tested by one
+    Cholesky factor of that (lam: the smallest eigenvalue found so far, at first -fraction), and only a block
+    that fails is transformed, reduced and bisected."""
     lam = -fraction
     for i in range(boff.shape[0]):
         o, n = boff[i], bn[i]
-        cb = _block(ci, o, n)
-        mb = cb @ np.ascontiguousarray(_block(d, o, n)) @ cb.T
-        mb = 0.5 * (mb + mb.T)
-        shifted = mb.copy()
-        for a in range(n):
-            shifted[a, a] -= lam
+        xb, db = _block(x, o, n), _block(d, o, n)
+        shifted = db - lam * xb
         if _cholesky(shifted, np.empty((n, n))):  # lambda_min > lam: this block does not shorten the step
             continue
+        cb = _block(ci, o, n)
+        mb = cb @ np.ascontiguousarray(db) @ cb.T
+        mb = 0.5 * (mb + mb.T)
         diag, off = np.empty(n), np.empty(max(n - 1, 1))
         _tridiagonal(mb, diag, off)
         lam = _smallest_eig_below(diag, off, lam, 1e-10)
@@ -261,10 +287,10 @@ def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float,
     dz[:] = -z
     _sym_part(tmp, boff, bn, dz, -0.5)
     if first:
-        apa, ada = step_length(cs, ds, boff, bn, fraction), step_length(cz, dz, boff, bn, fraction)
+        apa, ada = step_length(s, cs, ds, boff, bn, fraction), step_length(z, cz, dz, boff, bn, fraction)
     else:  # the last step lengths: saves the eigenvalues of one direction (same median iteration count)
         apa, ada = prev[0], prev[1]
-    mu_aff = float(np.dot(s + apa * ds, z + ada * dz)) / ntot
+    mu_aff = max(0.0, float(np.dot(s + apa * ds, z + ada * dz))) / ntot  # < 0 when the last steps overshoot
     sigma = min(1.0, (mu_aff / mu) ** 3) if mu > 0 else 0.0
     # corrector: Rc W = sigma mu W - Z - dZa dSa W
     e = np.empty(nbuf)
@@ -278,7 +304,7 @@ def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float,
     e += tmp
     dz[:] = smw
     _sym_part(e, boff, bn, dz, -0.5)
-    ap, ad = step_length(cs, ds, boff, bn, fraction), step_length(cz, dz, boff, bn, fraction)
+    ap, ad = step_length(s, cs, ds, boff, bn, fraction), step_length(z, cz, dz, boff, bn, fraction)
     info[0], info[1], info[2], info[3], info[4] = ap, ad, apa, ada, sigma
     v += ap * dv
     s += ap * ds
@@ -289,6 +315,80 @@ def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float,
     return STEP_OK if math.isfinite(float(np.dot(v, v))) else STEP_NOT_FINITE
 
 
+@_jit
+def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vector, q: Vector,
+               fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], flat: Vector,
+               adj: Vector) -> None:  # pragma: no cover - compiled
+    """rp = F(v) - S, rd = q - <F, Z>; flat <- F(v) (adj: a work buffer)."""
+    csr_matvec(fdt[0], fdt[1], fdt[2], v, flat)
+    flat += f0
+    rp[:] = flat - s
+    csr_matvec(fd[0], fd[1], fd[2], z, adj)
+    rd[:] = q - adj
+
+
+@_jit
+def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, prev: Vector, info: Vector, state: Index,
+          best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float, f0: Vector,
+          f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector, cert_tol: float, q: Vector,
+          ntot: float, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index],
+          r: int, c: int, cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index,
+          rows: Index, cols: Index, dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
+    """IPM iterations (ipm_step) until iteration `budget`, certifying every iterate at the state by scaling
+    (kernels.scaled_certificate on F(v) = f0 + sum v_i F_i, xi the scaled state): stops when a certified
+    iterate is within gap_tol of the dual bound (t ah / dobj - 1 <= gap_tol, dobj = -<f0, Z>), when the
+    iterate is optimal to tol (the residuals recomputed first), or when a step fails.
+
+    state = (iterations so far, residuals exact (1), updated (0) or not yet computed (-1), the last iteration
+    certified (-1: none)); a call continues where the last stopped (so a caller can check a clock between
+    calls). best <- (t, ah, gap, found, t_max) of the newest certified iterate, vbest <- that iterate. Returns
+    TRACK_ACCEPTED, TRACK_OPTIMAL, TRACK_BUDGET or TRACK_FAILED."""
+    flat, adj = np.empty(f0.shape[0]), np.empty(v.shape[0])
+    a17 = layout[0, 0] + layout[0, 1] + 1  # (17h)[1, 1] = ah
+    status = TRACK_BUDGET
+    flat_at = -1  # the iteration whose F(v) flat holds
+    if state[1] < 0:
+        _residuals(v, s, z, rp, rd, f0, q, fd, fdt, flat, adj)
+        state[1], flat_at = 1, state[0]
+    while True:
+        dobj = -float(np.dot(f0, z))
+        if state[0] > state[2]:
+            state[2] = state[0]
+            if flat_at != state[0]:
+                csr_matvec(fdt[0], fdt[1], fdt[2], v, flat)
+                flat += f0
+                flat_at = state[0]
+            t, t_max = scaled_certificate(flat, layout, nx, om, xi, cert_tol)
+            if math.isfinite(t) and t > 0.0:
+                ah = flat[a17]
+                best[0], best[1], best[3], best[4] = t, ah, 1.0, t_max
+                best[2] = t * ah / dobj - 1.0 if dobj > 0.0 else math.inf
+                vbest[:] = v
+                if best[2] <= gap_tol:
+                    status = TRACK_ACCEPTED
+                    break
+        if state[0] >= budget:
+            break
+        mu, pobj = float(np.dot(s, z)) / ntot, float(np.dot(q, v))
+        pres, dres = math.sqrt(float(np.dot(rp, rp))) / f0n, math.sqrt(float(np.dot(rd, rd))) / qn
+        if abs(pobj - dobj) / (1.0 + abs(pobj) + abs(dobj)) <= tol and pres <= tol and dres <= DRES_FACTOR * tol:
+            if state[1] == 1:
+                status = TRACK_OPTIMAL
+                break
+            _residuals(v, s, z, rp, rd, f0, q, fd, fdt, flat, adj)  # rp, rd were updated: recompute, then decide
+            state[1], flat_at = 1, state[0]
+            continue
+        state[1] = 0
+        code = ipm_step(v, s, z, rp, rd, mu, fraction, state[0] == 0, prev, info, q, ntot, boff, bn, fd, fdt, r, c,
+                        cmat, coff, bterms, pbase, n_pairs, gather, rows, cols, dense, fdense)
+        if code != STEP_OK:
+            status = TRACK_FAILED
+            break
+        prev[0], prev[1] = info[0], info[1]
+        state[0] += 1
+    return status
+
+
 def run_step(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float, fraction: float,
              first: bool, prev: Vector, info: Vector) -> int:
     """ipm_step with the problem's StepData."""
@@ -296,6 +396,17 @@ def run_step(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Ve
     return int(ipm_step(v, s, z, rp, rd, mu, fraction, first, prev, info, d.q, d.ntot, d.boff, d.bn, d.fd,
                         d.fdt, d.r, d.c, d.cmat, d.coff, d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols,
                         d.dense, d.fdense))
+
+
+def run_track(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, prev: Vector, info: Vector,
+              state: Index, best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float,
+              f0: Vector, f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector,
+              cert_tol: float) -> int:
+    """track with the problem's StepData."""
+    d = data
+    return int(track(v, s, z, rp, rd, prev, info, state, best, vbest, budget, tol, fraction, gap_tol, f0, f0n, qn,
+                     layout, nx, om, xi, cert_tol, d.q, d.ntot, d.boff, d.bn, d.fd, d.fdt, d.r, d.c, d.cmat, d.coff,
+                     d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols, d.dense, d.fdense))
 
 
 def schur(data: StepData, w: Vector, z: Vector) -> Matrix:

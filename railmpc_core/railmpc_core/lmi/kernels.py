@@ -7,7 +7,8 @@
   tridiagonalisation and Sturm bisection (only the smallest is needed: a quarter of LAPACK's eigvalsh here),
   or just the verdict that none is below a bound (one Sturm count);
 - `csr_matvec`: y = A x for a CSR matrix;
-- `scaled_certificate`: the check of railmpc_core.lmi.certified.certify_iterate.
+- `scaled_certificate`: the check of railmpc_core.lmi.certified.certify_iterate (and of every in-loop
+  iterate, railmpc_core.lmi.ipm_step.track).
 
 The loops are compiled with reassociation and contraction allowed (fastmath "reassoc", "contract": vectorised
 reductions, fused multiply-add), not the flags that assume no NaN or infinity, so the positive-definiteness
@@ -16,6 +17,9 @@ tests still see a NaN.
 numba compiles each kernel on its first call and caches the machine code in __pycache__ beside this file
 (or under NUMBA_CACHE_DIR), so a second process loads it. The first call happens when the solver is built
 (railmpc_core.lmi.backends.IpmBackend solves at x0 = 0 in its constructor), never inside a timed solve.
+numba checks a cached function against its own file only: after editing a kernel here, the cached callers
+in ipm_step.py are stale until their cache files (railmpc_core/lmi/__pycache__/ipm_step.*.nbi, .nbc) are
+deleted (a fresh clone has none).
 With NUMBA_DISABLE_JIT=1 the same code runs as plain Python (slow; for debugging).
 """
 
@@ -174,21 +178,21 @@ def _forward(lo: Matrix, b: Vector) -> Vector:  # pragma: no cover - compiled
 
 @_jit
 def scaled_certificate(flat: Vector, layout: np.ndarray, n: int, om: float, xi: Vector,
-                       tol: float) -> float:  # pragma: no cover - compiled
-    """t_min of railmpc_core.lmi.certified.certify_iterate, or -1 when no scaling is feasible, from the blocks
-    F(v) as the IPM's flat buffer: block b at layout[b] = (offset, padded size, size), in the order (17h),
-    -(18h), then the constraints. With Qh = L L' (the trailing n x n of (17h)) and ah its [1, 1]:
+                       tol: float) -> tuple[float, float]:  # pragma: no cover - compiled
+    """(t_min, t_max) of railmpc_core.lmi.certified.certify_iterate, or (-1, -1) when no scaling is feasible,
+    from the blocks F(v) as the IPM's flat buffer: block b at layout[b] = (offset, padded size, size), in the
+    order (17h), -(18h), then the constraints. With Qh = L L' (the trailing n x n of (17h)) and ah its [1, 1]:
     t_min = om^2 / ah + |L^-1 xi|^2; each constraint block with k = size - n leading rows B_j (its first k
-    rows, columns k..k+n) needs t_min lambda_max(B_j Qh^-1 B_j') <= 1; -(18h) + tol (1 + max |entry|) I must
-    be positive definite."""
+    rows, columns k..k+n) holds for t <= 1 / lambda_max(B_j Qh^-1 B_j'), t_max the least of those (inf without
+    constraints); -(18h) + tol (1 + max |entry|) I must be positive definite, and t_min <= t_max."""
     o, p = layout[0, 0], layout[0, 1]
     b17 = flat[o:o + p * p].reshape((p, p))
     ah = float(b17[1, 1])
     if not ah > 0.0:
-        return -1.0
+        return -1.0, -1.0
     lo = np.empty((n, n))
     if not _cholesky(np.ascontiguousarray(b17[2:2 + n, 2:2 + n]), lo):
-        return -1.0
+        return -1.0, -1.0
     o, p, s = layout[1, 0], layout[1, 1], layout[1, 2]
     b18 = flat[o:o + p * p].reshape((p, p))[:s, :s]
     big = 0.0
@@ -199,9 +203,10 @@ def scaled_certificate(flat: Vector, layout: np.ndarray, n: int, om: float, xi: 
     for i in range(s):
         shifted[i, i] += tol * (1.0 + big)
     if not _cholesky(shifted, np.empty((s, s))):
-        return -1.0
+        return -1.0, -1.0
     y = _forward(lo, xi)
     t_min = om * om / ah + float(np.sum(y * y))
+    t_max = np.inf
     for b in range(2, layout.shape[0]):
         o, p, s = layout[b, 0], layout[b, 1], layout[b, 2]
         k = s - n
@@ -212,9 +217,12 @@ def scaled_certificate(flat: Vector, layout: np.ndarray, n: int, om: float, xi: 
         gram = -(g @ g.T)  # lambda_max(G G') = -lambda_min(-G G')
         diag, off = np.empty(k), np.empty(max(k - 1, 1))
         _tridiagonal(gram, diag, off)
-        if t_min * -_smallest_eig_below(diag, off, np.inf, 0.0) > 1.0:
-            return -1.0
-    return t_min
+        lam = -_smallest_eig_below(diag, off, np.inf, 0.0)
+        if lam > 0.0:
+            t_max = min(t_max, 1.0 / lam)
+    if not t_min <= t_max:
+        return -1.0, -1.0
+    return t_min, t_max
 
 
 def compile_all() -> float:

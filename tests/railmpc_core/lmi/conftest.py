@@ -9,8 +9,10 @@ from railmpc_core.lmi.config import LmiConfig
 from railmpc_core.lmi.oracle import hinf_oracle
 from railmpc_core.lmi.solver import LmiMpcSolver
 from railmpc_core.lmi.weights import Weights, performance_output
+from railmpc_core.measurement import STATE
 from railmpc_core.params import load_params
-from railmpc_core.track import white_noise_intensity
+from railmpc_core.plant import Plant
+from railmpc_core.track import random_track, white_noise_intensity
 from railmpc_core.vehicle import discrete_model
 
 
@@ -46,3 +48,19 @@ def draw_states(cov: np.ndarray, n: int, seed: int, scale: float = 1.0) -> list[
 @pytest.fixture(scope="session")
 def unconstrained_solver(model, w_variance):
     return LmiMpcSolver(model, LmiConfig(), w_variance=w_variance)
+
+
+@pytest.fixture(scope="session")
+def binding_trajectory(params, model, w_variance):
+    """40 consecutive states of a closed loop (F_inf, clipped) on the random track (seed 1) where the certificate
+    fails with u_max = 60 kN, defl_max = 60 mm."""
+    solver = LmiMpcSolver(model, LmiConfig(u_max=60e3, defl_max=0.06, use_tracking=False), w_variance=w_variance)
+    w = random_track(params, 1.5, seed=1).inputs()
+    plant, out = Plant(model), []
+    for k in range(len(w)):
+        x = plant.measure()[STATE].copy()
+        plant.advance(np.clip(solver.oracle.F @ x, -60e3, 60e3), w[k])
+        if k > 1000 and solver.certified_alpha2(x) is None:
+            out.append(x)
+    assert len(out) > 40
+    return out[:40]

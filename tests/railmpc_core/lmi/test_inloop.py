@@ -9,9 +9,6 @@ from railmpc_core.lmi.certified import GainBank, certify, certify_iterate
 from railmpc_core.lmi.config import LmiConfig
 from railmpc_core.lmi.inloop import GAP, InLoopSolver
 from railmpc_core.lmi.solver import LmiMpcSolver, check_constraints
-from railmpc_core.measurement import STATE
-from railmpc_core.plant import Plant
-from railmpc_core.track import random_track
 
 from .conftest import draw_states
 
@@ -21,20 +18,6 @@ CFG = LmiConfig(u_max=60e3, defl_max=0.06, use_tracking=False)  # the cold refer
 @pytest.fixture(scope="module")
 def solver(model, w_variance):
     return LmiMpcSolver(model, CFG, w_variance=w_variance)
-
-
-@pytest.fixture(scope="module")
-def binding_trajectory(params, model, solver):
-    """Consecutive states of a closed loop (F_inf, clipped) on the random track where the certificate fails."""
-    w = random_track(params, 1.5, seed=1).inputs()
-    plant, out = Plant(model), []
-    for k in range(len(w)):
-        x = plant.measure()[STATE].copy()
-        plant.advance(np.clip(solver.oracle.F @ x, -60e3, 60e3), w[k])
-        if k > 1000 and solver.certified_alpha2(x) is None:
-            out.append(x)
-    assert len(out) > 40
-    return out[:40]
 
 
 def test_certify_iterate_agrees_with_the_physical_check_of_the_gain_bank(solver, state_cov):
@@ -56,6 +39,7 @@ def test_certify_iterate_agrees_with_the_physical_check_of_the_gain_bank(solver,
             assert (scaled is None) == (physical is None), (scaled, physical)
             if scaled is not None and physical is not None:
                 assert scaled.alpha2 == pytest.approx(physical[1], rel=1e-6)
+                assert scaled.cap == pytest.approx(gain.cap, rel=1e-6)
                 agree += 1
     assert agree > 0
 
@@ -75,9 +59,78 @@ def test_inloop_gains_are_feasible_at_the_state_and_within_the_gap_of_a_cold_sol
         assert float(x @ p @ x) + solver.g2w2 == pytest.approx(g.alpha2, rel=1e-9)  # (17) active at x
         assert g.gap <= GAP
         assert cold.alpha2 * (1 - 1e-6) <= g.alpha2 <= cold.alpha2 * (1 + GAP)
+        bank = certify(solver.formulation, solver.inputs, solver.states, g.alpha2, g.Q, g.F)  # numpy, in SI
+        assert bank is not None and g.cap == pytest.approx(bank.cap, rel=1e-6)
+        assert g.alpha2 <= g.cap
     assert certified >= 0.8 * len(binding_trajectory)
 
 
 def test_a_budget_below_one_iteration_is_refused_in_one_line(solver):
     with pytest.raises(ConfigError, match=r"test: budget = 0 must be at least 1"):
         InLoopSolver(solver.backend(), budget=0, source="test")
+
+
+def test_a_state_met_again_is_certified_at_the_start_without_an_iteration(solver, binding_trajectory):
+    """Every iterate is certified, the start (the last sample's iterate) included."""
+    tracker = InLoopSolver(solver.backend(), budget=50)
+    x = binding_trajectory[0]
+    first = tracker.step(x)
+    again = tracker.step(x)
+    assert first is not None and first.iterations > 0
+    assert again is not None and again.iterations == 0
+    assert again.alpha2 == pytest.approx(first.alpha2, rel=1e-12)
+
+
+def test_under_a_time_limit_the_iterations_are_the_same_one_call_at_a_time(solver, binding_trajectory):
+    backend = solver.backend()
+    tracker = InLoopSolver(backend, budget=3)
+
+    def run() -> list[tuple[float, int] | None]:
+        tracker.reset()
+        return [None if g is None else (g.alpha2, g.iterations) for g in map(tracker.step, binding_trajectory[:15])]
+
+    free = run()
+    backend.time_limit_s = 60.0
+    try:
+        limited = run()
+    finally:
+        backend.time_limit_s = None
+    assert limited == free
+    assert sum(g is not None and g[1] == 3 for g in free) > 0  # some samples used the whole budget
+
+
+def test_the_in_loop_check_of_the_bounded_real_lmi_has_no_tolerance(solver, binding_trajectory):
+    """Start the in-loop solver from a point whose -(18h) is indefinite by half the SDP tolerance (a near-optimal
+    iterate with ah lowered: (18h) has -ah gamma^2 I and -ah I on its diagonal): the tolerant check accepts
+    that point, the in-loop one (ITERATE_TOL = 0) does not, so with any gap accepted it still iterates."""
+    from railmpc_core.lmi.certified import BOUNDED_REAL_TOL
+    from railmpc_core.lmi.inloop import ITERATE_TOL
+
+    backend, form, problem = solver.backend(), solver.formulation, solver.backend().problem
+    x = binding_trajectory[0]
+    problem.set_f0(0, form.f0_blocks_for(x)[0])
+    near = problem.solve(tol=backend.tol, max_iter=backend.max_iter, warm=backend.start(), warm_mu=1e-6).warm
+    o, p, s = problem.layout[1]
+
+    def lam_min(v: np.ndarray) -> tuple[float, float]:
+        b18 = problem.flat_at(v)[o:o + p * p].reshape(p, p)[:s, :s]
+        return float(np.linalg.eigvalsh(b18).min()), BOUNDED_REAL_TOL * (1 + float(np.abs(b18).max()))
+
+    lo, hi = 0.0, 0.5 * near.v[0]  # bisect the decrease of ah that puts lambda_min at -tol / 2
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        v = near.v.copy()
+        v[0] -= mid
+        lam, slack = lam_min(v)
+        lo, hi = (mid, hi) if lam > -0.5 * slack else (lo, mid)
+    v = near.v.copy()
+    v[0] -= hi
+    lam, slack = lam_min(v)
+    assert -slack < lam < 0
+    assert certify_iterate(form, problem, v, x, BOUNDED_REAL_TOL) is not None
+    assert certify_iterate(form, problem, v, x, ITERATE_TOL) is None
+    tracker = InLoopSolver(backend, budget=1, gap=np.inf)  # accepts the first certified iterate
+    tracker.v[:], tracker.s[:], tracker.z[:] = v, near.S, near.Z
+    tracker.warm = True
+    g = tracker.step(x)
+    assert g is None or g.iterations == 1  # the start (certified by the tolerant check) was not taken

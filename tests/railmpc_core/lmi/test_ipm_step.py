@@ -61,12 +61,16 @@ def test_the_step_length_keeps_every_block_positive_definite_by_the_fraction(sca
         cs, cz, w = np.empty_like(s), np.empty_like(s), np.empty_like(s)
         assert inverse_factors(s, s, boff, bn, cs, cz, w)
         expected = _numpy_step_length(sb, [d[o:o + n * n].reshape(n, n) for o, n in zip(boff, bn, strict=True)], 0.95)
-        assert step_length(cs, d, boff, bn, 0.95) == pytest.approx(expected, rel=1e-9)
+        assert step_length(s, cs, d, boff, bn, 0.95) == pytest.approx(expected, rel=1e-9)
 
 
 @pytest.fixture(scope="module")
-def problem(model, w_variance, state_cov) -> LmiProblem:
-    solver = LmiMpcSolver(model, LmiConfig(u_max=60e3, defl_max=0.06), w_variance=w_variance)
+def solver(model, w_variance) -> LmiMpcSolver:
+    return LmiMpcSolver(model, LmiConfig(u_max=60e3, defl_max=0.06), w_variance=w_variance)
+
+
+@pytest.fixture(scope="module")
+def problem(solver, state_cov) -> LmiProblem:
     be = solver.backend()
     x0 = 1.5 * np.linalg.cholesky(state_cov) @ np.random.default_rng(0).standard_normal(10)
     be.problem.set_f0(0, solver.formulation.f0_blocks_for(x0)[0])
@@ -88,6 +92,29 @@ def test_one_iteration_scales_both_residuals_by_one_minus_the_step_and_keeps_s_z
         for flat in (it.s, it.z):
             for g in problem.groups:
                 assert np.linalg.eigvalsh(flat[g.sl].reshape(g.shape1)).min() > 0
+
+
+def test_the_centring_weight_stays_in_0_1_when_the_last_step_lengths_overshoot(solver, problem: LmiProblem,
+                                                                               state_cov) -> None:
+    """Mehrotra's sigma = (mu_aff / mu)^3 from the previous step lengths: at a new state those can be too long for
+    the predictor direction (S + dS, Z + dZ indefinite, <S + dS, Z + dZ> < 0); mu_aff is then 0, not negative."""
+    f17 = problem.f0[problem.layout[0, 0]:problem.layout[0, 0] + problem.layout[0, 1] ** 2].copy()
+    r = problem.solve(tol=1e-6, max_iter=50, warm_mu=1e-6)  # a near-optimal iterate at the fixture's state
+    assert r.warm is not None
+    rng = np.random.default_rng(3)
+    sigmas = []
+    try:
+        for _ in range(5):
+            x = 2.0 * np.linalg.cholesky(state_cov) @ rng.standard_normal(10)  # another state: (17h) moves
+            problem.set_f0(0, solver.formulation.f0_blocks_for(x)[0])
+            it = _Iterate(problem, r.warm.v.copy(), np.stack([r.warm.S, r.warm.Z]))
+            it.steps[:] = 1.0
+            assert it.step(it.progress().mu, 0.95, first=False)
+            sigmas.append(float(it.info[4]))
+    finally:
+        n = problem.layout[0, 1]
+        problem.set_f0(0, f17.reshape(n, n)[:problem.layout[0, 2], :problem.layout[0, 2]])
+    assert min(sigmas) >= 0.0 and max(sigmas) <= 1.0, sigmas
 
 
 def _numpy_iteration(problem: LmiProblem, v, s, z, rp, rd, mu: float, fraction: float = 0.95):
