@@ -32,14 +32,14 @@ SKIP_S = 2.0
 
 
 def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = False,
-        max_gain_age: int = DEFAULT_MAX_GAIN_AGE, inloop_budget: int = 0) -> dict[str, Any]:
+        max_gain_age: int = DEFAULT_MAX_GAIN_AGE, inloop_budget: int = 0, solver_budget: int = 0) -> dict[str, Any]:
     """One run; aged: for comparison, where the certificate fails apply the newest SDP gain whether or not it is
     certified at x[k] (F_inf before the first), the force the controller computed is discarded."""
     p = load_params()
     model = discrete_model(p)
     cfg = MpcConfig(u_max=SUGGESTED_U_MAX, defl_max=SUGGESTED_DEFL_MAX)
     ctrl = RealtimeMpcController(p, cfg, max_gain_age, fallback=fallback, latency=latency,
-                                 inloop_budget=inloop_budget)
+                                 inloop_budget=inloop_budget, solver_budget=solver_budget)
     w = random_track(p, duration, seed).inputs()
     plant = Plant(model)
     ms, us = np.empty((len(w), 15)), np.empty((len(w), 2))
@@ -75,10 +75,14 @@ def main() -> None:
     ap.add_argument("--max-gain-age", type=int, default=DEFAULT_MAX_GAIN_AGE, help="samples (default: %(default)s)")
     ap.add_argument("--inloop-budget", type=int, default=0,
                     help="IPM iterations per sample in the loop (RealtimeMpcController inloop_budget; 0: off)")
+    ap.add_argument("--solver-budget", type=int, default=0,
+                    help="IPM iterations per state in the solver process (RealtimeMpcController solver_budget; "
+                    "0: full solves)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     age, budget = args.max_gain_age, args.inloop_budget
-    rows = [run(args.duration, lat, fb, args.seed, max_gain_age=age, inloop_budget=budget)
+    rows = [run(args.duration, lat, fb, args.seed, max_gain_age=age, inloop_budget=budget,
+                solver_budget=args.solver_budget)
             for lat in args.latency for fb in args.fallback]
     rows += [run(args.duration, lat, "hinf", args.seed, True, age) for lat in args.latency if args.aged]
     if args.json:

@@ -60,6 +60,14 @@ MPC_PARAMS = (
         0,
         50,
     ),
+    ParamSpec(
+        "mpc_solver_budget",
+        0,
+        "realtime: IPM iterations per state in the solver process, from the last state's iterate (0: full solves)",
+        True,
+        0,
+        50,
+    ),
 )
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("vehicle_params", "", "vehicle parameter YAML (empty: the core's shipped set)", read_only=True),
@@ -139,5 +147,5 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     sensors = sensor_config(p, f"node '{NODE_NAME}'") if estimated else None
     age = int(p["mpc_max_gain_age"]) if p["mode"] == "realtime" and aware is None else None
     options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p), p["state_source"], sensors,
-                                p["delay_model"], aware, age, int(p["mpc_inloop_budget"]))
+                                p["delay_model"], aware, age, int(p["mpc_inloop_budget"]), int(p["mpc_solver_budget"]))
     return make_controller(p["controller"], vehicle, options)

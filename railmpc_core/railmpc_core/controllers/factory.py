@@ -41,6 +41,7 @@ class ControllerOptions:
     design_actuator: ActuatorParams | None = None
     realtime_max_gain_age: int | None = None
     realtime_inloop_budget: int = 0  # real-time MPC: IPM iterations at x[k] inside the cycle (0: off)
+    realtime_solver_budget: int = 0  # real-time MPC: IPM iterations per state in the solver process (0: full)
 
 
 def make_controller(name: str, p: VehicleParams, options: ControllerOptions | None = None) -> Controller:
@@ -66,7 +67,8 @@ def make_controller(name: str, p: VehicleParams, options: ControllerOptions | No
         from railmpc_core.controllers.mpc_realtime import RealtimeMpcController
 
         return RealtimeMpcController(p, o.mpc or MpcConfig(), o.realtime_max_gain_age,
-                                     inloop_budget=o.realtime_inloop_budget)
+                                     inloop_budget=o.realtime_inloop_budget,
+                                     solver_budget=o.realtime_solver_budget)
     if name == "mpc":  # imported here: the LMI machinery is not needed by the other controllers
         from railmpc_core.controllers.mpc import mpc_from_args
 

@@ -5,7 +5,7 @@ At every sample, u[k] = F x[k] with the first F of:
 1. CERTIFICATE: F_inf when the certificate holds at x[k] (the exact LMI optimum, microseconds);
    with `inloop_budget` > 0, otherwise TRACKED: the in-loop solver's gain (railmpc_core.lmi.inloop: that
    many IPM iterations at x[k] in the loop itself, certified at x[k]), when it is certified and guarantees
-   a smaller alpha^2 than the bank's best (off by default: an iteration takes ~0.7 ms here, docs/lmi.md);
+   a smaller alpha^2 than the bank's best (off by default: an iteration takes ~0.45 ms here, docs/lmi.md);
 2. CERTIFIED: of the SDP gains received from the solver process (railmpc_core.lmi.background) and the rest
    gain, the one certified at x[k] -- feasible for (17)-(20) at x[k] with its own Q and alpha^2, scaled
    (railmpc_core.lmi.certified) -- with the smallest guaranteed cost alpha^2(x[k]) = x'Px + gamma^2 wbar^2;
@@ -60,13 +60,17 @@ class GainSource(Protocol):
 
 class RealtimeMpcController:
     """See the module docstring. latency: None runs the SDPs in a child process; an int solves them inline,
-    each visible `latency` samples later (DelayedLmiSolver: deterministic, for offline studies and tests)."""
+    each visible `latency` samples later (DelayedLmiSolver: deterministic, for offline studies and tests).
+    solver_budget: 0, the child solves each state it is handed; N > 0, it runs N IPM iterations on it from
+    the last state's iterate (railmpc_core.lmi.background.OfferSolver), so a gain comes back as soon as
+    those iterations are done (~0.6 ms of CPU for one; when the child gets a core) instead of after a full
+    solve (docs/lmi.md, "The same iteration in the solver process")."""
 
     name = "mpc"
 
     def __init__(self, p: VehicleParams, config: MpcConfig, max_gain_age: int = DEFAULT_MAX_GAIN_AGE,
                  source: str = "mpc", fallback: str = DEFAULT_FALLBACK, latency: int | None = None,
-                 inloop_budget: int = 0) -> None:
+                 inloop_budget: int = 0, solver_budget: int = 0) -> None:
         cfg = config.validated(source)
         if fallback not in FALLBACKS:
             raise ConfigError(f"{source}: fallback = {fallback!r} (expected one of: {', '.join(FALLBACKS)})")
@@ -79,8 +83,8 @@ class RealtimeMpcController:
         self.u_max = cfg.u_max
         self.background: GainSource | None = None
         if self.solver.constrained:
-            self.background = (BackgroundLmiSolver(model, cfg, w_variance) if latency is None
-                               else DelayedLmiSolver(model, cfg, w_variance, latency))
+            self.background = (BackgroundLmiSolver(model, cfg, w_variance, budget=solver_budget) if latency is None
+                               else DelayedLmiSolver(model, cfg, w_variance, latency, budget=solver_budget))
         self.inloop: InLoopSolver | None = None
         backend = self.solver.backend() if self.solver.constrained else None
         if inloop_budget > 0 and isinstance(backend, IpmBackend):

@@ -8,9 +8,10 @@ in a thread of the loop's process holds the GIL in chunks of milliseconds (docs/
 - `received()` (in the loop, microseconds): the gains certified since the last call
   (railmpc_core.lmi.certified.CertifiedGain, each tagged with the sample whose state it was solved for);
 - the child builds its own LmiMpcSolver from the same model and configuration, solves the states it is
-  handed and certifies each SDP solution ((18) checked, the cap of (19)-(20) computed: the x-independent
-  part of the check, ~0.1 ms, stays out of the loop); results come back through a pipe and are picked up
-  without blocking.
+  handed (`budget` 0) or runs that many IPM iterations on each from the last one's iterate (`budget` N,
+  OfferSolver), and certifies each result ((18) checked, the cap of (19)-(20) computed: the x-independent
+  part of the check stays out of the loop); results come back through a pipe and are picked up without
+  blocking.
 
 Which gain to apply is the real-time controller's choice (railmpc_core.controllers.mpc_realtime).
 `close()` (or the context manager) stops the child.
@@ -22,6 +23,7 @@ import multiprocessing as mp
 import os
 import time
 from collections import deque
+from dataclasses import replace
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -29,8 +31,11 @@ import numpy as np
 
 from railmpc_core.arrays import Vector
 from railmpc_core.controllers.gain_path import GainPath
+from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.backends import IpmBackend
 from railmpc_core.lmi.certified import CertifiedGain, certify
 from railmpc_core.lmi.config import SOLVE_TIMES_KEPT, LmiConfig
+from railmpc_core.lmi.inloop import InLoopSolver
 from railmpc_core.lmi.solver import LmiMpcSolver, LmiResult
 from railmpc_core.vehicle import DiscreteModel
 
@@ -43,16 +48,49 @@ def _certified(solver: LmiMpcSolver, r: LmiResult, k: int) -> CertifiedGain | No
     return certify(solver.formulation, solver.inputs, solver.states, r.alpha2, r.Q, r.F, k)
 
 
-def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float) -> None:
-    solver = LmiMpcSolver(model, config, w_variance=w_variance)
+class OfferSolver:
+    """What the solver process does with an offered state x of sample k: budget 0, the solve of
+    LmiMpcSolver (tracked to within the gap of the dual bound, else the full SDP); budget N > 0, N IPM
+    iterations from the last offer's iterate (railmpc_core.lmi.inloop.InLoopSolver: a real-time iteration
+    whose result is certified at x, so it comes back a sample or two later instead of ~10). Either way the
+    result is certified ((18) checked, the cap of (19)-(20) computed) before it leaves."""
+
+    def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float, budget: int = 0) -> None:
+        if not (isinstance(budget, int) and budget >= 0):
+            raise ConfigError(f"solver budget = {budget!r} must be 0 (full solves) or a number of IPM iterations")
+        self.solver = LmiMpcSolver(model, replace(config, use_tracking=config.use_tracking and budget == 0),
+                                   w_variance=w_variance)
+        backend = self.solver.backend()
+        self.tracker: InLoopSolver | None = None
+        if budget > 0:
+            if not isinstance(backend, IpmBackend):
+                raise ConfigError(f"solver budget = {budget}: IPM iterations need the ipm backend, not "
+                                  f"{config.backend!r}")
+            self.tracker = InLoopSolver(backend, budget, source="solver budget")
+
+    def solve(self, k: int, x: Vector) -> tuple[CertifiedGain | None, str, float]:
+        """(the certified gain or None, the status, the solve time in ms)."""
+        if self.tracker is None:
+            r = self.solver.solve(x)
+            return _certified(self.solver, r, k), r.status, r.solve_ms
+        t0 = time.perf_counter()
+        g = self.tracker.step(x)
+        gain = None
+        if g is not None:  # certified by the tracker (the compiled check): P and cap from its point
+            p = g.alpha2 * np.linalg.inv(g.Q)
+            gain = CertifiedGain(g.F, 0.5 * (p + p.T), g.cap, k)
+        return gain, "tracked" if gain is not None else "not certified", (time.perf_counter() - t0) * 1e3
+
+
+def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float, budget: int) -> None:
+    solver = OfferSolver(model, config, w_variance, budget)
     conn.send(("ready", None))
     while True:
         msg = conn.recv()
         if msg is None:
             break
         k, x = msg
-        r = solver.solve(np.asarray(x))
-        conn.send(("result", (k, _certified(solver, r, int(k)), r.status, r.solve_ms)))
+        conn.send(("result", (k, *solver.solve(int(k), np.asarray(x)))))
 
 
 def _spawn_single_threaded(proc: mp.process.BaseProcess) -> None:
@@ -71,13 +109,15 @@ def _spawn_single_threaded(proc: mp.process.BaseProcess) -> None:
 
 
 class BackgroundLmiSolver:
-    """See the module docstring. `start_timeout_s` bounds the wait for the child to build its solver."""
+    """See the module docstring. `start_timeout_s` bounds the wait for the child to build its solver; `budget`:
+    what the child does with a state (OfferSolver)."""
 
     def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float,
-                 start_timeout_s: float = 60.0) -> None:
+                 start_timeout_s: float = 60.0, budget: int = 0) -> None:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker, args=(child, model, config, w_variance), daemon=True)
+        self._proc = ctx.Process(target=_worker, args=(child, model, config, w_variance, budget), daemon=True)
+        self.budget = budget
         _spawn_single_threaded(self._proc)
         if not self._conn.poll(start_timeout_s):
             self.close()
@@ -140,8 +180,9 @@ class DelayedLmiSolver:
     for the child process (offline studies of the real-time controller, tests). `offer` blocks for the
     solve; the result becomes visible to `received()` at the offer `latency` samples later."""
 
-    def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float, latency: int) -> None:
-        self.solver = LmiMpcSolver(model, config, w_variance=w_variance)
+    def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float, latency: int,
+                 budget: int = 0) -> None:
+        self.offers = OfferSolver(model, config, w_variance, budget)
         self.latency = max(1, int(latency))
         self._pending: tuple[int, CertifiedGain | None] | None = None  # (sample it arrives at, gain)
         self._received: list[CertifiedGain] = []
@@ -153,9 +194,9 @@ class DelayedLmiSolver:
                 self._received.append(self._pending[1])
             self._pending = None
         if self._pending is None:
-            r = self.solver.solve(np.asarray(x, dtype=float))
-            self.solve_ms.append(r.solve_ms)
-            self._pending = (k + self.latency, _certified(self.solver, r, k))
+            gain, _status, ms = self.offers.solve(k, np.asarray(x, dtype=float))
+            self.solve_ms.append(ms)
+            self._pending = (k + self.latency, gain)
 
     def received(self) -> list[CertifiedGain]:
         out, self._received = self._received, []

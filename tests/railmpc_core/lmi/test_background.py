@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from railmpc_core.lmi.background import SOLVE_TIMES_KEPT, BackgroundLmiSolver
+import pytest
+from railmpc_core.errors import ConfigError
+from railmpc_core.lmi.background import SOLVE_TIMES_KEPT, BackgroundLmiSolver, OfferSolver
 from railmpc_core.lmi.config import LmiConfig
 from railmpc_core.lmi.solver import LmiMpcSolver
 
@@ -29,3 +31,34 @@ def test_background_solver_serves_gains_without_waiting(model, w_variance, state
         assert bg.received() == [], "each gain is handed over once"
         np.testing.assert_allclose(solved.F, reference.F, rtol=1e-6, atol=1e-6 * np.abs(reference.F).max())
         assert len(bg.solve_ms) == 1 and bg.solve_ms.maxlen == SOLVE_TIMES_KEPT
+
+
+def test_with_a_budget_the_solver_process_returns_certified_iterates_of_consecutive_states(model, w_variance,
+                                                                                          binding_trajectory):
+    """budget = 1: one IPM iteration per offered state from the last state's iterate; what comes back is certified
+    at its own state (CertifiedGain: x'Px + gamma^2 wbar^2 <= cap), and its alpha^2 there is at least the
+    optimum."""
+    cfg = LmiConfig(u_max=60e3, defl_max=0.06)
+    cold = LmiMpcSolver(model, LmiConfig(u_max=60e3, defl_max=0.06, use_tracking=False), w_variance=w_variance)
+    with BackgroundLmiSolver(model, cfg, w_variance, budget=1) as bg:
+        got = []
+        for k, x in enumerate(binding_trajectory[:20]):
+            bg.offer(k, x)
+            assert bg.wait_idle(20.0)
+            got += bg.received()
+    assert len(got) >= 6  # 9 of these 20 (the first from the fixed start)
+    for g in got:
+        x = binding_trajectory[g.k]
+        alpha2 = float(x @ g.P @ x) + cold.g2w2
+        assert alpha2 <= g.cap * (1 + 1e-9)
+        assert alpha2 >= cold.solve(x).alpha2 * (1 - 1e-6)  # not below the optimum (a full SDP from the start)
+
+
+def test_a_negative_solver_budget_is_refused_in_one_line(model, w_variance):
+    with pytest.raises(ConfigError, match=r"solver budget = -1 must be 0"):
+        OfferSolver(model, LmiConfig(u_max=60e3, defl_max=0.06), w_variance, budget=-1)
+
+
+def test_a_solver_budget_without_the_ipm_backend_is_refused(model, w_variance):
+    with pytest.raises(ConfigError, match=r"solver budget = 1: IPM iterations need the ipm backend, not 'cvxpy'"):
+        OfferSolver(model, LmiConfig(u_max=60e3, defl_max=0.06, backend="cvxpy"), w_variance, budget=1)
