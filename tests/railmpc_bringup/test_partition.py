@@ -27,8 +27,9 @@ from tests.railmpc_bringup.graph import Graph, load_sim_run, next_domain, wait_f
 pytestmark = pytest.mark.realtime  # judges wall-clock behaviour: run alone (tests/conftest.py)
 
 CUT_S = 2.0  # how long the link is down
-DURATION = 7.0  # s of real time: about 2 s before the cut, the cut, 3 s after
+DURATION = 8.0  # s of real time: about 2 s before the cut, the cut, 4 s after
 COMMAND_TIMEOUT = 0.01  # s: the sim's default command_timeout
+RESUME_S = 2.0  # s after the restore by which the loop must run again
 SUBNET_ENV = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
 STARTED = "the graph is connected: the run starts"  # sim_node.realtime.STARTED
 
@@ -81,7 +82,7 @@ def test_a_cut_link_gives_zero_force_within_the_timeout_and_the_loop_resumes(
         uncut = time.monotonic()
         ip("-n", sim_side, "link", "set", link, "up")
         restored = time.monotonic()
-        assert plant.wait("sim", 60.0) == 0, plant.log("sim")[-2000:]  # 7 s of real time; slack for a loaded host
+        assert plant.wait("sim", 60.0) == 0, plant.log("sim")[-2000:]  # DURATION of real time; slack for a loaded host
     summary = json.loads((out / "sim_summary.json").read_text())
     run = load_sim_run(out)
     dt = float(run["dt"])
@@ -95,8 +96,14 @@ def test_a_cut_link_gives_zero_force_within_the_timeout_and_the_loop_resumes(
     zero_from = k_cut + int(COMMAND_TIMEOUT / dt) + 5
     # u[k] is chosen at the tick that publishes m[k+1]: the last one chosen with the link down is u[k_uncut - 2]
     assert not forces[zero_from : k_uncut - 1].any(), "force applied with the link down"
-    after = slice(k_restored + 500, None)  # 0.5 s for the first packets after the link is up again
-    assert answered[after].mean() > 0.3 and forces[after].mean() > 0.9, "the loop resumes after the restore"
+    # the loop resumes: from the first of 50 samples in a row with force after the restore (at once, or about
+    # 1 s later: 1.02 s in one of four runs here, Fast DDS resuming over UDP), within RESUME_S, and keeps running
+    sustained = np.convolve(forces[k_restored:].astype(float), np.ones(50), "valid") == 50
+    assert sustained.any(), "the loop never resumed after the restore"
+    k_resume = k_restored + int(np.argmax(sustained))
+    assert (k_resume - k_restored) * dt < RESUME_S, f"the loop resumed {(k_resume - k_restored) * dt:.2f} s after"
+    after = slice(k_resume, None)
+    assert answered[after].mean() > 0.3 and forces[after].mean() > 0.9, "the loop keeps running after it resumed"
     # the outage counted: one stretch of zero force as long as the cut (less command_timeout, plus the
     # time to the first command after the restore), in the sim's ticks: those it ran while the link was down
     # (a sim the hypervisor starves runs fewer than CUT_S / dt of them)
@@ -104,6 +111,6 @@ def test_a_cut_link_gives_zero_force_within_the_timeout_and_the_loop_resumes(
     assert cut_ticks > 0.5 * CUT_S / dt, f"the sim ran {cut_ticks} ticks through the {CUT_S} s cut"
     assert summary["command_outages"] >= 1
     outage = summary["command_outage_max_s"]
-    assert (cut_ticks - 100) * dt < outage < restore_ticks * dt + 0.5, (outage, cut_ticks, restore_ticks)
+    assert (cut_ticks - 100) * dt < outage < restore_ticks * dt + RESUME_S, (outage, cut_ticks, restore_ticks)
     timeouts = summary["command_timeouts"]
-    assert cut_ticks - 100 < timeouts < restore_ticks + 0.5 / dt, (timeouts, cut_ticks, restore_ticks)
+    assert cut_ticks - 100 < timeouts < restore_ticks + RESUME_S / dt, (timeouts, cut_ticks, restore_ticks)
