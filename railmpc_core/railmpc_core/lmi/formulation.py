@@ -160,12 +160,12 @@ class LmiFormulation:
     def unpack(self, v: Vector) -> tuple[float, Matrix, Matrix]:
         """(ah, Qh, Yh) from the variable vector."""
         n, nu = self.n, self.nu
-        qh = v[self._qfull].reshape(n, n)
+        qh = v[self.qfull].reshape(n, n)
         yh = v[1 + self.n_q:].reshape(nu, n)
         return float(v[0]), qh, yh
 
     @functools.cached_property
-    def _qfull(self) -> NDArray[np.intp]:
+    def qfull(self) -> NDArray[np.intp]:
         """The position in v of each entry of Qh (row-major; both triangles)."""
         rows, cols = self._qidx
         full = np.empty((self.n, self.n), dtype=np.intp)

@@ -31,6 +31,7 @@ from railmpc_core.lmi.backends import IpmBackend
 from railmpc_core.lmi.config import DEFAULT_INLOOP_BUDGET
 from railmpc_core.lmi.ipm import STEP_FRACTION
 from railmpc_core.lmi.ipm_step import TRACK_BUDGET, TRACK_FAILED, run_track
+from railmpc_core.lmi.kernels import physical_gain
 
 GAP = 1e-3  # stop early once the certified alpha^2 is within this of the dual bound
 # -(18h) of a certified iterate: positive definite by its Cholesky factor, no tolerance. An interior iterate
@@ -74,6 +75,7 @@ class InLoopSolver:
         self.best, self.vbest = np.zeros(5), np.empty(p.m)
         self.warm = False
         self.step(np.full(self.form.n, 1e-3))  # compiles (or loads) the loop now, not inside a sample
+        self._gain(backend.start().v)  # and the conversion, whether or not that step was certified
         self.reset()
 
     def reset(self) -> None:
@@ -104,8 +106,15 @@ class InLoopSolver:
         if self.best[3] == 0.0:  # an iterate certified before a failed step is still certified at x
             return None
         t, ah, gap, t_max = (float(b) for b in self.best[[0, 1, 2, 4]])
-        _, q, _, f = form.physical(*form.unpack(self.vbest))
-        if not np.isfinite(f).all():
+        q, f, ok = self._gain(self.vbest)
+        if not ok:
             return None
         ca = form.scaling.c * ah
         return InLoopGain(f, ca * t, t * q, gap, int(self.state[0]), ca * t_max)
+
+    def _gain(self, v: Vector) -> tuple[Matrix, Matrix, bool]:
+        """(Q, F, ok) in SI of the scaled iterate v (kernels.physical_gain: LmiFormulation.physical compiled)."""
+        form = self.form
+        sc = form.scaling
+        q, f, ok = physical_gain(v, form.qfull, form.nu, sc.sx, sc.su, form.model.dt * sc.kappa)
+        return q, f, bool(ok)

@@ -32,9 +32,9 @@ from numpy.typing import NDArray
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.lmi.kernels import (
     _cholesky,
-    _forward,
     _lower_inverse,
     _smallest_eig_below,
+    _solve_lower,
     _tridiagonal,
     csr_matvec,
     scaled_certificate,
@@ -185,19 +185,6 @@ def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index
         for j in range(i + 1, m):
             out[j, i] = out[i, j]
     return out
-
-
-@_jit
-def _solve_lower(lo: Matrix, b: Vector) -> Vector:  # pragma: no cover - compiled
-    """(lo lo')^-1 b for lower triangular lo."""
-    n = b.shape[0]
-    y = _forward(lo, b)
-    for i in range(n - 1, -1, -1):
-        t = y[i]
-        for k in range(i + 1, n):
-            t -= lo[k, i] * y[k]
-        y[i] = t / lo[i, i]
-    return y
 
 
 @_jit

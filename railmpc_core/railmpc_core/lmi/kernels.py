@@ -1,12 +1,13 @@
 """The compiled kernels of railmpc_core.lmi (numba, nopython, cache=True) shared by the compiled IPM iteration
 (railmpc_core.lmi.ipm_step) and the in-loop certificate:
 
-- `_cholesky`, `_lower_inverse`, `_forward`: Cholesky factor, inverse and forward substitution of small dense
-  blocks (a handful of 12 x 12 and one 28 x 28 in the LMI-MPC, its 76 x 76 Schur matrix);
+- `_cholesky`, `_lower_inverse`, `_forward`, `_solve_lower`: Cholesky factor, inverse, forward substitution and
+  solve of small dense blocks (a handful of 12 x 12 and one 28 x 28 in the LMI-MPC, its 76 x 76 Schur matrix);
 - `_tridiagonal`, `_smallest_eig_below`: the smallest eigenvalue of a symmetric block by Householder
   tridiagonalisation and Sturm bisection (only the smallest is needed: a quarter of LAPACK's eigvalsh here),
   or just the verdict that none is below a bound (one Sturm count);
 - `csr_matvec`: y = A x for a CSR matrix;
+- `physical_gain`: (Q, F) in SI of a scaled iterate, for the in-loop gain;
 - `scaled_certificate`: the check of railmpc_core.lmi.certified.certify_iterate (and of every in-loop
   iterate, railmpc_core.lmi.ipm_step.track).
 
@@ -174,6 +175,42 @@ def _forward(lo: Matrix, b: Vector) -> Vector:  # pragma: no cover - compiled
             t -= lo[i, k] * y[k]
         y[i] = t / lo[i, i]
     return y
+
+
+@_jit
+def _solve_lower(lo: Matrix, b: Vector) -> Vector:  # pragma: no cover - compiled
+    """(lo lo')^-1 b for lower triangular lo."""
+    n = b.shape[0]
+    y = _forward(lo, b)
+    for i in range(n - 1, -1, -1):
+        t = y[i]
+        for k in range(i + 1, n):
+            t -= lo[k, i] * y[k]
+        y[i] = t / lo[i, i]
+    return y
+
+
+@_jit
+def physical_gain(v: Vector, qfull: np.ndarray, nu: int, sx: Vector, su: Vector,
+                  k: float) -> tuple[Matrix, Matrix, bool]:  # pragma: no cover - compiled
+    """(Q, F, ok) of the scaled variables v = (ah, Qh, Yh) (railmpc_core.lmi.formulation.LmiFormulation.physical):
+    Q = k Sx Qh Sx (k = dt kappa), F = Su Yh Qh^-1 Sx^-1 by the Cholesky factor of Qh (qfull: the position in
+    v of each entry of Qh, row-major); ok False when Qh is not positive definite or F is not finite."""
+    n = sx.shape[0]
+    qh = v[qfull].reshape((n, n))
+    q, f = np.empty((n, n)), np.empty((nu, n))
+    for i in range(n):
+        for j in range(n):
+            q[i, j] = k * sx[i] * qh[i, j] * sx[j]
+    lo = np.empty((n, n))
+    if not _cholesky(qh, lo):
+        return q, f, False
+    at = 1 + n * (n + 1) // 2
+    for r in range(nu):
+        row = _solve_lower(lo, np.ascontiguousarray(v[at + r * n:at + (r + 1) * n]))  # Qh^-1 Yh[r]' (Qh symmetric)
+        for j in range(n):
+            f[r, j] = su[r] * row[j] / sx[j]
+    return q, f, bool(np.isfinite(f).all())
 
 
 @_jit

@@ -30,3 +30,19 @@ def test_csr_matvec_equals_scipy() -> None:
     x, out = rng.standard_normal(50), np.empty(30)
     kernels.csr_matvec(m.data, m.indices.astype(np.intp), m.indptr.astype(np.intp), x, out)
     np.testing.assert_allclose(out, dense @ x, rtol=1e-12, atol=1e-12)
+
+
+def test_physical_gain_equals_the_formulations_numpy_conversion(unconstrained_solver) -> None:
+    """Reference: LmiFormulation.physical (numpy's solve); Qh not positive definite is refused."""
+    form = unconstrained_solver.formulation
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((form.n, form.n))
+    qh, yh = a @ a.T + 0.1 * np.eye(form.n), rng.standard_normal((form.nu, form.n))
+    v = form.v_from(1.0, qh, yh)
+    s = form.scaling
+    q, f, ok = kernels.physical_gain(v, form.qfull, form.nu, s.sx, s.su, form.model.dt * s.kappa)
+    _, q_ref, _, f_ref = form.physical(*form.unpack(v))
+    assert ok
+    np.testing.assert_allclose(q, q_ref, rtol=1e-12)
+    np.testing.assert_allclose(f, f_ref, rtol=1e-9, atol=1e-12 * np.abs(f_ref).max())
+    assert not kernels.physical_gain(form.v_from(1.0, -qh, yh), form.qfull, form.nu, s.sx, s.su, 1.0)[2]
