@@ -13,7 +13,7 @@ from typing import Any
 from railmpc_core.actuator import ActuatorParams, parse_actuator
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, STATE_SOURCES, ControllerOptions, make_controller
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE
+from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
 from railmpc_core.estimator import DELAY_MODELS
 from railmpc_core.graph import MODES
@@ -67,6 +67,14 @@ MPC_PARAMS = (
         True,
         0,
         50,
+    ),
+    ParamSpec(
+        "mpc_prediction_horizon",
+        0,
+        "realtime: the solver process solves for the state predicted this many samples ahead (0: for x[k])",
+        True,
+        0,
+        MAX_PREDICTION_HORIZON,
     ),
 )
 PARAMS: tuple[ParamSpec, ...] = (
@@ -147,5 +155,6 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     sensors = sensor_config(p, f"node '{NODE_NAME}'") if estimated else None
     age = int(p["mpc_max_gain_age"]) if p["mode"] == "realtime" and aware is None else None
     options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p), p["state_source"], sensors,
-                                p["delay_model"], aware, age, int(p["mpc_inloop_budget"]), int(p["mpc_solver_budget"]))
+                                p["delay_model"], aware, age, int(p["mpc_inloop_budget"]), int(p["mpc_solver_budget"]),
+                                int(p["mpc_prediction_horizon"]))
     return make_controller(p["controller"], vehicle, options)

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 
 MpcConfig = LmiConfig  # one configuration dataclass for the solver and the controller
 DEFAULT_MAX_GAIN_AGE = 10_000  # samples: the real-time MPC drops SDP gains solved for older states (docs/lmi.md, 6)
+MAX_PREDICTION_HORIZON = 50  # samples: the farthest the real-time MPC predicts the state it hands its solver
 
 
 class MpcController:

@@ -14,10 +14,16 @@ At every sample, u[k] = F x[k] with the first F of:
    (passive), `fallback` (docs/lmi.md, "Real-time use", measures both; HINF is the default);
 4. ZERO: zero force, if the gain or its force is not finite.
 
+With `prediction_horizon` h > 0 the solver process is handed, instead of x[k], the model's prediction of
+x[k+h] (h steps of x <- A x + B2 clip(F_inf x) from x[k], no track input: it is not measured here), so a
+gain that comes back h samples later was solved for the state it meets; it is applied only where it passes
+the same check at the measured state. The prediction costs h 10 x 10 products in the loop.
+
 Without constraints the certificate always holds and no solver process is started. `last_path`,
-`gain_age` (samples since the state the applied gain was solved for; 0 for the certificate and the rest
-gain, which belong to no sample) and `gain_age_max` describe the steps, `path_counts` counts them;
-`close()` stops the process.
+`gain_age` (samples since the state the applied gain was solved for, k - j for a gain solved for x[j] or its
+prediction, negative when it is applied before sample j; 0 for the certificate and the rest gain, which
+belong to no sample; the measurement it was computed from is gain_age + h samples old) and `gain_age_max`
+describe the steps, `path_counts` counts them; `close()` stops the process.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ import numpy as np
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.controllers.gain_path import GainPath
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MpcConfig
+from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON, MpcConfig
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import IpmBackend
 from railmpc_core.lmi.background import BackgroundLmiSolver, DelayedLmiSolver
@@ -64,17 +70,23 @@ class RealtimeMpcController:
     solver_budget: 0, the child solves each state it is handed; N > 0, it runs N IPM iterations on it from
     the last state's iterate (railmpc_core.lmi.background.OfferSolver), so a gain comes back as soon as
     those iterations are done (~0.6 ms of CPU for one; when the child gets a core) instead of after a full
-    solve (docs/lmi.md, "The same iteration in the solver process")."""
+    solve (docs/lmi.md, "The same iteration in the solver process"). prediction_horizon: h samples (module
+    docstring; 0: the child solves for x[k])."""
 
     name = "mpc"
 
     def __init__(self, p: VehicleParams, config: MpcConfig, max_gain_age: int = DEFAULT_MAX_GAIN_AGE,
                  source: str = "mpc", fallback: str = DEFAULT_FALLBACK, latency: int | None = None,
-                 inloop_budget: int = 0, solver_budget: int = 0) -> None:
+                 inloop_budget: int = 0, solver_budget: int = 0, prediction_horizon: int = 0) -> None:
         cfg = config.validated(source)
         if fallback not in FALLBACKS:
             raise ConfigError(f"{source}: fallback = {fallback!r} (expected one of: {', '.join(FALLBACKS)})")
+        if not (isinstance(prediction_horizon, int) and 0 <= prediction_horizon <= MAX_PREDICTION_HORIZON):
+            raise ConfigError(f"{source}: prediction_horizon = {prediction_horizon!r} samples (expected an integer "
+                              f"0-{MAX_PREDICTION_HORIZON})")
         model, w_variance = discrete_model(p), sample_variance(p)
+        self.horizon = prediction_horizon
+        self._a, self._b2 = np.asarray(model.A, dtype=float), np.asarray(model.B2, dtype=float)
         # the loop's own solver only checks the certificate and holds the rest gain: no tracker to build
         self.solver = LmiMpcSolver(model, replace(cfg, use_tracking=False), w_variance=w_variance, source=source)
         self.oracle = np.asarray(self.solver.oracle.F, dtype=float)
@@ -105,7 +117,10 @@ class RealtimeMpcController:
         """(F, path, gain age) for state x of sample self.k."""
         if self.background is None or self.solver.certified_alpha2(x) is not None:
             return self.oracle, GainPath.CERTIFICATE, 0
-        self.background.offer(self.k, x)
+        if self.horizon:
+            self.background.offer(self.k + self.horizon, self.predicted(x))
+        else:
+            self.background.offer(self.k, x)
         for gain in self.background.received():
             self.bank.add(gain)
         self.bank.drop_older_than(self.k - self.max_gain_age)
@@ -117,6 +132,15 @@ class RealtimeMpcController:
             gain = best[0]
             return gain.F, GainPath.CERTIFIED, 0 if gain.k < 0 else self.k - gain.k
         return (self.oracle if self.fallback == GainPath.HINF else np.zeros_like(self.oracle)), self.fallback, 0
+
+    def predicted(self, x: Vector) -> Vector:
+        """x^[k+h] (SI): h steps of x <- A x + B2 u from x, u = F_inf x clipped to +-u_max, no track input."""
+        for _ in range(self.horizon):
+            u = self.oracle @ x
+            if self.u_max is not None:
+                u = np.clip(u, -self.u_max, self.u_max)
+            x = self._a @ x + self._b2 @ u
+        return x
 
     def step(self, m: Vector) -> Vector:
         self.k += 1

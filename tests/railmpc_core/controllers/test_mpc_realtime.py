@@ -15,7 +15,7 @@ from railmpc_core.lmi.solver import check_constraints
 from railmpc_core.params import load_params
 from railmpc_core.plant import Plant
 from railmpc_core.simulate import simulate
-from railmpc_core.track import cosine_feature_track
+from railmpc_core.track import cosine_feature_track, random_track
 from railmpc_core.vehicle import discrete_model
 
 
@@ -126,3 +126,51 @@ def test_without_constraints_every_sample_is_certified_and_no_solver_process_run
     simulate(ctrl, discrete_model(params), track, "step")
     assert ctrl.background is None
     assert ctrl.path_counts == {GainPath.CERTIFICATE: len(track)}
+
+
+def _binding_run(params, horizon: int) -> RealtimeMpcController:
+    """3 s of the random track (seed 1) with u_max = 60 kN, defl_max = 60 mm, solver results 2 samples late
+    (DelayedLmiSolver) from one IPM iteration per state, no gain older than one sample."""
+    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3, defl_max=0.06), max_gain_age=1, latency=2,
+                                 solver_budget=1, prediction_horizon=horizon)
+    plant = Plant(discrete_model(params))
+    for w in random_track(params, 3.0, seed=1).inputs():
+        m = plant.measure()
+        u = ctrl.step(m)
+        if ctrl.last_path == GainPath.CERTIFIED:  # applied only where certified at the measured state
+            best = ctrl.bank.best(m[:10])
+            assert best is not None
+            np.testing.assert_allclose(u, best[0].F @ m[:10], rtol=1e-12)
+        plant.advance(u, w)
+    ctrl.close()
+    return ctrl
+
+
+def test_solving_for_the_predicted_state_gives_gains_certified_where_they_arrive(params):
+    """Solved for x[k], a gain 2 samples late is older than the one sample allowed and never applied; solved
+    for the prediction of x[k+2], it arrives at the sample it was solved for and is certified there on a
+    large share of the binding samples (docs/lmi.md, "Solving for the predicted state", measures the ride)."""
+    now, ahead = _binding_run(params, 0), _binding_run(params, 2)
+    binding = sum(ahead.path_counts.values()) - ahead.path_counts[GainPath.CERTIFICATE]
+    assert binding > 1000, ahead.path_counts
+    assert now.path_counts[GainPath.CERTIFIED] == 0, now.path_counts
+    assert ahead.path_counts[GainPath.CERTIFIED] > 0.3 * binding, ahead.path_counts
+    assert ahead.gain_age_max <= 1 and now.gain_age_max <= 1
+
+
+def test_the_prediction_is_the_model_under_clipped_f_inf_without_track_input(params):
+    """Reference: the plant model stepped with u = F_inf x clipped to u_max and w = 0 (railmpc_core.plant)."""
+    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, prediction_horizon=3)
+    ctrl.close()
+    x = binding_state(params)[:10]
+    plant = Plant(discrete_model(params), x0=x)
+    for _ in range(3):
+        state = plant.measure()[:10]
+        plant.advance(np.clip(ctrl.oracle @ state, -60e3, 60e3), np.zeros(2))
+    np.testing.assert_allclose(ctrl.predicted(x), plant.measure()[:10], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("horizon", [-1, 51, 2.5])
+def test_a_prediction_horizon_outside_0_50_samples_is_refused(params, horizon):
+    with pytest.raises(ConfigError, match=f"prediction_horizon = {horizon!r} samples"):
+        RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, prediction_horizon=horizon)
