@@ -15,6 +15,6 @@ def test_the_solver_budget_and_the_prediction_horizon_reach_the_real_time_mpc() 
     try:
         assert isinstance(ctrl, RealtimeMpcController)
         assert ctrl.background is not None and ctrl.background.budget == 2
-        assert ctrl.max_gain_age == 1 and ctrl.horizon == 3
+        assert ctrl.max_gain_age == 1 and ctrl.prediction_horizon == 3
     finally:
         ctrl.close()

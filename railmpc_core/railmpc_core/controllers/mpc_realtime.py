@@ -85,7 +85,7 @@ class RealtimeMpcController:
             raise ConfigError(f"{source}: prediction_horizon = {prediction_horizon!r} samples (expected an integer "
                               f"0-{MAX_PREDICTION_HORIZON})")
         model, w_variance = discrete_model(p), sample_variance(p)
-        self.horizon = prediction_horizon
+        self.prediction_horizon = prediction_horizon
         self._a, self._b2 = np.asarray(model.A, dtype=float), np.asarray(model.B2, dtype=float)
         # the loop's own solver only checks the certificate and holds the rest gain: no tracker to build
         self.solver = LmiMpcSolver(model, replace(cfg, use_tracking=False), w_variance=w_variance, source=source)
@@ -117,8 +117,8 @@ class RealtimeMpcController:
         """(F, path, gain age) for state x of sample self.k."""
         if self.background is None or self.solver.certified_alpha2(x) is not None:
             return self.oracle, GainPath.CERTIFICATE, 0
-        if self.horizon:
-            self.background.offer(self.k + self.horizon, self.predicted(x))
+        if self.prediction_horizon:
+            self.background.offer(self.k + self.prediction_horizon, self.predicted(x))
         else:
             self.background.offer(self.k, x)
         for gain in self.background.received():
@@ -135,7 +135,7 @@ class RealtimeMpcController:
 
     def predicted(self, x: Vector) -> Vector:
         """x^[k+h] (SI): h steps of x <- A x + B2 u from x, u = F_inf x clipped to +-u_max, no track input."""
-        for _ in range(self.horizon):
+        for _ in range(self.prediction_horizon):
             u = self.oracle @ x
             if self.u_max is not None:
                 u = np.clip(u, -self.u_max, self.u_max)

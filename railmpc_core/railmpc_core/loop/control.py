@@ -42,6 +42,7 @@ class ReportsGainPath(Protocol):
     last_path: GainPath | None
     gain_age: int
     gain_age_max: int
+    prediction_horizon: int  # samples: gains solved for the state predicted this far ahead (gain_age counts from it)
     path_counts: Counter[GainPath]
 
     def solve_times_ms(self) -> list[float]: ...
@@ -112,6 +113,7 @@ class ControlLoop:
             "solve_time_mean_ms": 1e3 * self.step_sum / max(self.steps, 1),
             "gain_age": 0 if self.reporter is None else self.reporter.gain_age,
             "gain_age_max": 0 if self.reporter is None else self.reporter.gain_age_max,
+            "prediction_horizon": 0 if self.reporter is None else self.reporter.prediction_horizon,
             **self._solve_percentiles(),
             **{f"path_{p}": n for p, n in sorted(counts.items())},
             "deadline_misses": self.deadline_misses,
