@@ -105,7 +105,21 @@ def test_no_process_outlives_a_killed_up(tmp_path: Path) -> None:
     kids = wait_running(proc, 3)
     proc.kill()
     proc.wait()
-    wait_for(lambda: not [k for k in kids if alive(k)], 15.0, "the nodes to end with their parent")
+    try:
+        wait_for(lambda: not [k for k in kids if alive(k)], 15.0, "the nodes to end with their parent")
+    except AssertionError as exc:  # say which process is left and where it waits
+        raise AssertionError(f"{exc}: {[describe(k) for k in kids if alive(k)]}") from None
+
+
+def describe(pid: int) -> str:
+    """A live process's command line, state and the kernel function it sleeps in (for a failure message)."""
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        wchan = Path(f"/proc/{pid}/wchan").read_text()
+    except OSError as exc:
+        return f"{pid}: {exc}"
+    return f"{pid} [{state}, {wchan}] {cmd}"
 
 
 def test_a_live_run_holds_its_domain_and_its_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
