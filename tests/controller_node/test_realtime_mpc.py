@@ -49,13 +49,15 @@ def test_realtime_mpc_solves_at_the_state_inside_the_cycle_when_asked(tmp_path: 
 
 
 def test_with_a_gain_age_of_one_no_applied_gain_is_older_than_a_sample(tmp_path: Path) -> None:
-    """mpc_max_gain_age = 1: the bank holds no gain solved more than a sample ago, so what is applied is the
-    certificate, a certified gain at most one sample old, or F_inf clipped; here with the solver process on one
-    IPM iteration per state (mpc_solver_budget = 1, which reaches it: tests/controller_node/test_params.py). How
-    often its gains arrive in time is measured, not asserted (docs/lmi.md, section 6)."""
+    """mpc_max_gain_age = 1: the bank holds no gain solved for a sample more than one before now, so what is
+    applied is the certificate, a certified gain at most one sample old, or F_inf clipped; here with the solver
+    process on one IPM iteration per state (mpc_solver_budget = 1, which reaches it:
+    tests/controller_node/test_params.py) for the state predicted 4 samples ahead (mpc_prediction_horizon, which
+    /diagnostics reports with the ages it qualifies). How often its gains arrive in time is measured, not
+    asserted (docs/lmi.md, section 6)."""
     _, c, paths = run_constrained(tmp_path, "--param", "controller:mpc_solver_budget=1", "--param",
-                                  "controller:mpc_max_gain_age=1")
-    assert c["gain_age_max"] <= 1
+                                  "controller:mpc_max_gain_age=1", "--param", "controller:mpc_prediction_horizon=4")
+    assert c["gain_age_max"] <= 1 and c["prediction_horizon"] == 4
     assert set(paths) <= {"certificate", "certified", "hinf"}, paths
     assert paths.get("certified", 0) + paths.get("hinf", 0) > 0, f"the constraints never bound: {paths}"
     assert c["solve_ms_p50"] > 0
