@@ -59,6 +59,7 @@ class GainSource(Protocol):
 
     solve_ms: deque[float]
 
+    def busy(self, k: int) -> bool: ...
     def offer(self, k: int, x: Vector) -> None: ...
     def received(self) -> list[CertifiedGain]: ...
     def close(self) -> None: ...
@@ -117,10 +118,9 @@ class RealtimeMpcController:
         """(F, path, gain age) for state x of sample self.k."""
         if self.background is None or self.solver.certified_alpha2(x) is not None:
             return self.oracle, GainPath.CERTIFICATE, 0
-        if self.prediction_horizon:
-            self.background.offer(self.k + self.prediction_horizon, self.predicted(x))
-        else:
-            self.background.offer(self.k, x)
+        target = self.k + self.prediction_horizon  # the sample whose state the solver is handed
+        if not self.background.busy(target):  # (no prediction computed for an offer that would be dropped)
+            self.background.offer(target, self.predicted(x))
         for gain in self.background.received():
             self.bank.add(gain)
         self.bank.drop_older_than(self.k - self.max_gain_age)
@@ -134,7 +134,8 @@ class RealtimeMpcController:
         return (self.oracle if self.fallback == GainPath.HINF else np.zeros_like(self.oracle)), self.fallback, 0
 
     def predicted(self, x: Vector) -> Vector:
-        """x^[k+h] (SI): h steps of x <- A x + B2 u from x, u = F_inf x clipped to +-u_max, no track input."""
+        """x^[k+h] (SI): h steps of x <- A x + B2 u from x, u = F_inf x clipped to +-u_max, no track input (x
+        itself for h = 0)."""
         for _ in range(self.prediction_horizon):
             u = self.oracle @ x
             if self.u_max is not None:

@@ -33,7 +33,7 @@ from railmpc_core.arrays import Vector
 from railmpc_core.controllers.gain_path import GainPath
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import IpmBackend
-from railmpc_core.lmi.certified import CertifiedGain, certify
+from railmpc_core.lmi.certified import CertifiedGain, certified_gain, certify
 from railmpc_core.lmi.config import SOLVE_TIMES_KEPT, LmiConfig
 from railmpc_core.lmi.inloop import InLoopSolver
 from railmpc_core.lmi.solver import LmiMpcSolver, LmiResult
@@ -77,8 +77,7 @@ class OfferSolver:
         g = self.tracker.step(x)
         gain = None
         if g is not None:  # certified by the tracker (the compiled check): P and cap from its point
-            p = g.alpha2 * np.linalg.inv(g.Q)
-            gain = CertifiedGain(g.F, 0.5 * (p + p.T), g.cap, k)
+            gain = certified_gain(g.F, g.Q / g.alpha2, g.cap, k)
         return gain, "tracked" if gain is not None else "not certified", (time.perf_counter() - t0) * 1e3
 
 
@@ -137,6 +136,11 @@ class BackgroundLmiSolver:
                 if isinstance(gain, CertifiedGain):
                     self._received.append(gain)
 
+    def busy(self, k: int) -> bool:
+        """Whether an offer for sample k would be dropped now: a state is still in flight (never waits)."""
+        self._drain()
+        return self._in_flight is not None
+
     def offer(self, k: int, x: Vector) -> None:
         """Hand the state x (10,) of sample k to the child if it is idle (never waits)."""
         self._drain()
@@ -187,6 +191,10 @@ class DelayedLmiSolver:
         self._pending: tuple[int, CertifiedGain | None] | None = None  # (sample it arrives at, gain)
         self._received: list[CertifiedGain] = []
         self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)
+
+    def busy(self, k: int) -> bool:
+        """Whether an offer for sample k would be dropped: the pending result is not due before k."""
+        return self._pending is not None and k < self._pending[0]
 
     def offer(self, k: int, x: Vector) -> None:
         if self._pending is not None and k >= self._pending[0]:

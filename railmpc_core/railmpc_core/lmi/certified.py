@@ -135,8 +135,12 @@ def certify(form: LmiFormulation, inputs: Sequence[InputConstraint], states: Seq
     if np.linalg.eigvalsh(q).min() <= 0 or bounded_real_margin(form, alpha2, q, F) < -BOUNDED_REAL_TOL:
         return None
     q_unit = q / alpha2
+    return certified_gain(F, q_unit, constraint_cap(form.model, F, q_unit, form.wbar, inputs, states), k)
+
+
+def certified_gain(F: Matrix, q_unit: Matrix, cap: float, k: int = -1) -> CertifiedGain:
+    """The CertifiedGain of a checked point: P = (Q / alpha^2)^-1, symmetrised, from q_unit = Q / alpha^2."""
     p = np.linalg.inv(q_unit)
-    cap = constraint_cap(form.model, F, q_unit, form.wbar, inputs, states)
     return CertifiedGain(np.asarray(F, dtype=float), 0.5 * (p + p.T), cap, k)
 
 
