@@ -185,22 +185,27 @@ def closed_loop_binding_states(p: Any, n: int, seed: int) -> list[tuple[np.ndarr
 def bench_in_loop(solver: LmiMpcSolver, samples: list[tuple[np.ndarray, float | None, float]],
                   budget: int) -> dict[str, Any]:
     """The in-loop solve (InLoopSolver: `budget` IPM iterations from the previous sample's iterate, certified
-    at x[k] by scaling) at consecutive closed-loop states, thread CPU time of the whole step (ms). A success
-    when it is certified, (19)-(20) hold at its (F, Q) by the solver-independent check (check_constraints
-    >= -1e-6) and its alpha^2 is within 1e-3 of a cold solve (the default path) of the same state;
-    alpha2_rel_err_max over the certified samples. "certified": the real-time controller's bank choice on
-    the same samples (GainBank.best: its time, how often a gain was certified, and its guaranteed alpha^2
-    over the cold optimum)."""
+    at x[k] by scaling) at consecutive closed-loop states, as a real-time iteration: p50_ms / p99_ms, the
+    thread CPU time from x[k] to its gain (the feedback phase: `step`, with the factors of its first
+    iteration prepared after the previous sample); prepare_*: that preparation (`prepare`, after the gain);
+    cycle_*: both, the CPU one sample costs. A success when it is certified, (19)-(20) hold at its (F, Q) by
+    the solver-independent check (check_constraints >= -1e-6) and its alpha^2 is within 1e-3 of a cold solve
+    (the default path) of the same state; alpha2_rel_err_max over the certified samples. "certified": the
+    real-time controller's bank choice on the same samples (GainBank.best: its time, how often a gain was
+    certified, and its guaranteed alpha^2 over the cold optimum)."""
     from railmpc_core.lmi.inloop import InLoopSolver
     from railmpc_core.lmi.solver import check_constraints
 
     tracker = InLoopSolver(solver.backend(), budget, source="--in-loop-budget")  # type: ignore[arg-type]
-    cpu, errs, iters, ratios, gaps, ok = [], [], [], [], [], 0
+    cpu, prep, errs, iters, ratios, gaps, ok = [], [], [], [], [], [], 0
     for x, a2_bank, _ in samples:
         cold = solver.solve(x)
         tc = time.thread_time()
         g = tracker.step(x)
-        cpu.append((time.thread_time() - tc) * 1e3)
+        tp = time.thread_time()
+        tracker.prepare()
+        cpu.append((tp - tc) * 1e3)
+        prep.append((time.thread_time() - tp) * 1e3)
         if cold.alpha2 is not None and a2_bank is not None:
             ratios.append(a2_bank / cold.alpha2)
         if g is None or cold.alpha2 is None:
@@ -211,15 +216,19 @@ def bench_in_loop(solver: LmiMpcSolver, samples: list[tuple[np.ndarray, float | 
         gaps.append(g.gap)
         ok += err <= 1e-3 and min(check_constraints(solver.model, solver.config, g.F, g.Q).values()) >= -1e-6
     choice_us = [t for _, _, t in samples]
+    cycle = [a + b for a, b in zip(cpu, prep, strict=True)]
     certified = {"p50_us": pct(choice_us, 50), "p99_us": pct(choice_us, 99),
                  "certified_fraction": len(ratios) / len(samples) if samples else math.nan,
                  "alpha2_ratio_p50": pct(ratios, 50), "alpha2_ratio_p99": pct(ratios, 99)}
     return {"p50_ms": pct(cpu, 50), "p99_ms": pct(cpu, 99), "success": ok, "samples": len(samples),
             "alpha2_rel_err_max": max(errs) if errs else math.nan, "alpha2_rel_err_p50": pct(errs, 50),
+            "prepare_p50_ms": pct(prep, 50), "prepare_p99_ms": pct(prep, 99),
+            "cycle_p50_ms": pct(cycle, 50), "cycle_p99_ms": pct(cycle, 99),
             "certified_fraction": len(errs) / len(samples) if samples else math.nan, "budget": budget,
             "gap_p50": pct(gaps, 50), "gap_max": max(gaps) if gaps else math.nan, "iterations_p50": pct(iters, 50),
             "method": f"ipm, at most {budget} iterations from the previous sample's last iterate, certified at "
-                      "x[k] by scaling", "certified": certified}
+                      "x[k] by scaling; the first iteration's factors prepared after the previous sample",
+            "certified": certified}
 
 
 def run_bench(args: argparse.Namespace) -> dict[str, Any]:
@@ -284,8 +293,10 @@ def cmd_bench_lmi(args: argparse.Namespace) -> int:
         lines.append(f"cvxpy+Clarabel on the scaled form / {DEFAULT_BACKEND}: {out['cvxpy_scaled_ratio_p50']:.1f}x")
     if "in_loop" in out:
         il = out["in_loop"]
-        lines.append(f"in loop ({il['budget']} iterations, thread CPU): p50 {il['p50_ms']:.2f} ms, p99 "
-                     f"{il['p99_ms']:.2f} ms, success {il['success']}/{il['samples']}, certified on "
+        lines.append(f"in loop ({il['budget']} iterations, thread CPU): x[k] to gain p50 {il['p50_ms']:.2f} ms, p99 "
+                     f"{il['p99_ms']:.2f} ms (+ preparation p50 {il['prepare_p50_ms']:.2f} ms, p99 "
+                     f"{il['prepare_p99_ms']:.2f} ms after the gain), success {il['success']}/{il['samples']}, "
+                     "certified on "
                      f"{100 * il['certified_fraction']:.0f} %, alpha2 rel err p50 {il['alpha2_rel_err_p50']:.1e}, "
                      f"max {il['alpha2_rel_err_max']:.1e}")
         ce = il["certified"]

@@ -5,7 +5,8 @@ At every sample, u[k] = F x[k] with the first F of:
 1. CERTIFICATE: F_inf when the certificate holds at x[k] (the exact LMI optimum, microseconds);
    with `inloop_budget` > 0, otherwise TRACKED: the in-loop solver's gain (railmpc_core.lmi.inloop: that
    many IPM iterations at x[k] in the loop itself, certified at x[k]), when it is certified and guarantees
-   a smaller alpha^2 than the bank's best (off by default: an iteration takes ~0.45 ms here, docs/lmi.md);
+   a smaller alpha^2 than the bank's best (off by default: an iteration takes ~0.45 ms here, docs/lmi.md;
+   `prepare()`, called after each command, does the state-independent part of the next sample's iteration);
 2. CERTIFIED: of the SDP gains received from the solver process (railmpc_core.lmi.background) and the rest
    gain, the one certified at x[k] -- feasible for (17)-(20) at x[k] with its own Q and alpha^2, scaled
    (railmpc_core.lmi.certified) -- with the smallest guaranteed cost alpha^2(x[k]) = x'Px + gamma^2 wbar^2;
@@ -156,6 +157,12 @@ class RealtimeMpcController:
         self.gain_age_max = max(self.gain_age_max, age)
         self.path_counts[path] += 1
         return u
+
+    def prepare(self) -> None:
+        """After the command of this sample: the in-loop solver's preparation for the next one (its factors at
+        the current iterate: InLoopSolver.prepare); nothing without `inloop_budget`."""
+        if self.inloop is not None:
+            self.inloop.prepare()
 
     def solve_times_ms(self) -> list[float]:
         """The solver process's newest SDP solve times (ms), bounded."""

@@ -15,6 +15,12 @@ assumed. When it is not certified the caller takes the next certified choice
 The iterations, the certificates and the stopping tests of one sample are one compiled call
 (railmpc_core.lmi.ipm_step.track); with a time limit, one call per iteration with the clock read between
 (so at least one iteration runs whatever the limit).
+
+As in a real-time iteration (Diehl et al., the preparation and feedback phases), what does not depend on
+x[k+1] is done before it arrives: `prepare()`, called once the command of sample k is out, computes at the
+current iterate the factors of S and Z, the Schur matrix and its Cholesky factor, and the state-independent
+part of the residuals; `step(x[k+1])` then only forms the right-hand sides at x[k+1], solves, takes the
+step and certifies. The arithmetic is the same as without the split (the same iterates, bit for bit).
 """
 
 from __future__ import annotations
@@ -30,7 +36,16 @@ from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import IpmBackend
 from railmpc_core.lmi.config import DEFAULT_INLOOP_BUDGET
 from railmpc_core.lmi.ipm import STEP_FRACTION
-from railmpc_core.lmi.ipm_step import TRACK_BUDGET, TRACK_FAILED, run_track
+from railmpc_core.lmi.ipm_step import (
+    STEP_OK,
+    TRACK_BUDGET,
+    TRACK_FAILED,
+    Factors,
+    prepare_residuals,
+    residuals_at_state,
+    run_prepare,
+    run_track,
+)
 from railmpc_core.lmi.kernels import physical_gain
 
 GAP = 1e-3  # stop early once the certified alpha^2 is within this of the dual bound
@@ -69,40 +84,74 @@ class InLoopSolver:
         p = backend.problem
         # the iterate (v, S, Z) and its residuals, carried from sample to sample in place
         self.v, self.s, self.z = np.empty(p.m), np.empty(p.N), np.empty(p.N)
-        self.rp, self.rd = np.empty(p.N), np.empty(p.m)
+        self.rp, self.rd, self.flat = np.empty(p.N), np.empty(p.m), np.empty(p.N)
         self.prev, self.info = np.ones(2), np.empty(5)
-        self.state = np.zeros(3, dtype=np.intp)
+        self.state = np.zeros(4, dtype=np.intp)  # ipm_step.track's; state[3]: the next iteration is prepared
+        # the preparation: the factors, and F(v) + f0, rp without the entries of f0 that hold the state
+        self.factors = Factors.empty(p.N, p.m)
+        self.flat_base, self.rp_base = np.empty(p.N), np.empty(p.N)
+        o, size = int(p.layout[0, 0]), int(p.layout[0, 1])  # (17h): xi in row 0 and column 0 from entry 2 on
+        n = self.form.n
+        self.xpos = np.concatenate([o + 2 + np.arange(n), o + (2 + np.arange(n)) * size]).astype(np.intp)
         self.best, self.vbest = np.zeros(5), np.empty(p.m)
         self.warm = False
         self.step(np.full(self.form.n, 1e-3))  # compiles (or loads) the loop now, not inside a sample
+        self.prepare()
         self._gain(backend.start().v)  # and the conversion, whether or not that step was certified
         self.reset()
 
     def reset(self) -> None:
         """Start the next step from the solver's fixed start (the x0 = 0 iterate)."""
         self.warm = False
+        self.state[3] = 0
+
+    def prepare(self) -> bool:
+        """The state-independent half of the next sample's first iteration, done ahead (the preparation phase
+        of a real-time iteration): the factors of S and Z, the Schur matrix and its Cholesky factor at the
+        current iterate (ipm_step.prepare; ~45 % of an iteration). `step` uses them if nothing has moved the
+        iterate since, and computes them itself otherwise, with the same arithmetic either way. Call it after
+        the command of this sample is out; True when the factors are ready (also when they already were).
+        With them, the residuals' state-independent part (ipm_step.prepare_residuals)."""
+        if not self.warm:
+            return False
+        if self.state[3] != 1:
+            problem = self.backend.problem
+            data = problem.step_data
+            ok = run_prepare(data, self.s, self.z, self.factors) == STEP_OK
+            if ok:
+                prepare_residuals(self.v, self.s, self.z, problem.f0, data.q, data.fd, data.fdt, self.xpos,
+                                  self.flat_base, self.rp_base, self.rd)
+            self.state[3] = int(ok)
+        return bool(self.state[3] == 1)
 
     def step(self, x: Vector) -> InLoopGain | None:
         """The in-loop gain at x, or None when no iterate is certified at x (or a step failed)."""
         form, problem, backend = self.form, self.backend.problem, self.backend
-        problem.set_f0(0, form.f0_blocks_for(x)[0])
+        xi = form.xi(x)
+        at_x = np.concatenate([xi, xi])
+        problem.set_f0_entries(self.xpos, at_x)  # only (17h) depends on x: f0_blocks_for(x), entry by entry
         if not self.warm:
             start = backend.start()
             self.v[:], self.s[:], self.z[:] = start.v, start.S, start.Z
-        self.state[:] = (0, -1, -1)  # (the first iteration of a sample does not read prev)
+            self.state[3] = 0
+        self.state[:3] = (0, -1, -1)  # (the first iteration of a sample does not read prev)
+        if self.state[3] == 1:  # prepared: rp and F(v) + f0 at x from their state-independent parts
+            residuals_at_state(self.flat_base, self.s, self.xpos, at_x, self.flat, self.rp)
+            self.state[1] = 1
         self.best[3] = 0.0
         limit = backend.time_limit_s
         t_end = math.inf if limit is None else time.perf_counter() + limit
-        xi = form.xi(x)
         while True:
             budget = self.budget if limit is None else min(self.budget, int(self.state[0]) + 1)
-            status = run_track(problem.step_data, self.v, self.s, self.z, self.rp, self.rd, self.prev, self.info,
-                               self.state, self.best, self.vbest, budget, backend.tol, STEP_FRACTION, self.gap,
-                               problem.f0, problem.f0_norm, problem.q_norm, problem.layout, form.n, form.om, xi,
-                               ITERATE_TOL)
+            status = run_track(problem.step_data, self.v, self.s, self.z, self.rp, self.rd, self.flat, self.prev,
+                               self.info, self.state, self.best, self.vbest, budget, backend.tol, STEP_FRACTION,
+                               self.gap, problem.f0, problem.f0_norm, problem.q_norm, problem.layout, form.n, form.om,
+                               xi, ITERATE_TOL, self.factors)
             if budget == self.budget or status != TRACK_BUDGET or time.perf_counter() > t_end:
                 break
         self.warm = status != TRACK_FAILED and math.isfinite(float(self.v @ self.v))
+        if not self.warm:
+            self.state[3] = 0
         if self.best[3] == 0.0:  # an iterate certified before a failed step is still certified at x
             return None
         t, ah, gap, t_max = (float(b) for b in self.best[[0, 1, 2, 4]])

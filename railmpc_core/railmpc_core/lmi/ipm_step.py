@@ -16,7 +16,10 @@ flat buffers, the CSR forms of the operator and its adjoint, the Kronecker struc
    transformed, reduced and bisected when that fails; bisection stops at 1e-10 relative (the step fraction leaves 5 %);
 5. the step: v += a_p dv, S += a_p dS, Z += a_d dZ, rp *= 1 - a_p, rd = q - <F, Z>.
 
-The arithmetic is ipm's, so the iterates are its own to round-off; what is gone is the ~20 numpy calls per
+Steps 1-2 depend on the iterate only, not on the state, so they are a function of their own (`prepare`) and
+`direction_step` does 3-5 from its output: the in-loop solver (railmpc_core.lmi.inloop) prepares the next
+sample's first iteration after the current sample's command, as the preparation phase of a real-time
+iteration. The arithmetic is ipm's, so the iterates are its own to round-off; what is gone is the ~20 numpy calls per
 iteration and their temporaries.
 """
 
@@ -245,23 +248,29 @@ def _sym_part(e: Vector, boff: Index, bn: Index, out: Vector, scale: float) -> N
 
 
 @_jit
-def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float, fraction: float, first: bool,
-             prev: Vector, info: Vector, q: Vector, ntot: float, boff: Index, bn: Index,
-             fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], r: int, c: int, cmat: Vector,
-             coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index, cols: Index,
-             dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
-    """One predictor-corrector iteration in place (module docstring). prev: the last step lengths (a_p, a_d),
-    used for the predictor's mu_aff unless `first`; info <- (a_p, a_d, predictor a_p, predictor a_d, sigma).
-    Returns STEP_OK, STEP_FACTOR_FAILED (S, Z or M not positive definite) or STEP_NOT_FINITE."""
-    nbuf, m = s.shape[0], v.shape[0]
-    cs, cz, w = np.empty(nbuf), np.empty(nbuf), np.empty(nbuf)
+def prepare(s: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], r: int, c: int,
+            cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index,
+            cols: Index, dense: Index, fdense: Matrix, cs: Vector, cz: Vector, w: Vector, mat: Matrix,
+            lo: Matrix) -> int:  # pragma: no cover - compiled
+    """Steps 1-2 of the module docstring, which depend on the iterate (S, Z) only, not on the state: cs, cz, w
+    (inverse_factors), the Schur matrix mat and its Cholesky factor lo, in place. STEP_OK, or STEP_FACTOR_FAILED
+    (S, Z or M not positive definite)."""
     if not inverse_factors(s, z, boff, bn, cs, cz, w):
         return STEP_FACTOR_FAILED
-    mat = _schur(w, z, boff, bn, fd, r, c, cmat, coff, bterms, pbase, n_pairs, gather, rows, cols, dense, fdense,
-                 m)
-    lo = np.empty((m, m))
-    if not _factor_schur(mat, lo):
-        return STEP_FACTOR_FAILED
+    mat[:, :] = _schur(w, z, boff, bn, fd, r, c, cmat, coff, bterms, pbase, n_pairs, gather, rows, cols, dense,
+                       fdense, mat.shape[0])
+    return STEP_OK if _factor_schur(mat, lo) else STEP_FACTOR_FAILED
+
+
+@_jit
+def direction_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float, fraction: float,
+                   first: bool, prev: Vector, info: Vector, q: Vector, ntot: float, boff: Index, bn: Index,
+                   fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], cs: Vector, cz: Vector,
+                   w: Vector, mat: Matrix, lo: Matrix) -> int:  # pragma: no cover - compiled
+    """Steps 3-5 of the module docstring in place, from the factors `prepare` left for this (S, Z). prev: the
+    last step lengths (a_p, a_d), used for the predictor's mu_aff unless `first`; info <- (a_p, a_d, predictor
+    a_p, predictor a_d, sigma). Returns STEP_OK or STEP_NOT_FINITE."""
+    nbuf, m = s.shape[0], v.shape[0]
     tmp, zrw, adj = np.empty(nbuf), np.empty(m), np.empty(m)
     ds, dz = np.empty(nbuf), np.empty(nbuf)
     # predictor: Rc = -ZS, Rc W = -Z: M dv = -q - <F, Z rp W>
@@ -303,6 +312,24 @@ def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float,
 
 
 @_jit
+def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float, fraction: float, first: bool,
+             prev: Vector, info: Vector, q: Vector, ntot: float, boff: Index, bn: Index,
+             fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], r: int, c: int, cmat: Vector,
+             coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index, cols: Index,
+             dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
+    """One predictor-corrector iteration in place (module docstring): `prepare`, then `direction_step`."""
+    nbuf, m = s.shape[0], v.shape[0]
+    cs, cz, w = np.empty(nbuf), np.empty(nbuf), np.empty(nbuf)
+    mat, lo = np.empty((m, m)), np.empty((m, m))
+    code = prepare(s, z, boff, bn, fd, r, c, cmat, coff, bterms, pbase, n_pairs, gather, rows, cols, dense, fdense,
+                   cs, cz, w, mat, lo)
+    if code != STEP_OK:
+        return code
+    return direction_step(v, s, z, rp, rd, mu, fraction, first, prev, info, q, ntot, boff, bn, fd, fdt, cs, cz, w,
+                          mat, lo)
+
+
+@_jit
 def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vector, q: Vector,
                fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], flat: Vector,
                adj: Vector) -> None:  # pragma: no cover - compiled
@@ -315,9 +342,41 @@ def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vect
 
 
 @_jit
-def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, prev: Vector, info: Vector, state: Index,
+def prepare_residuals(v: Vector, s: Vector, z: Vector, f0: Vector, q: Vector, fd: tuple[Vector, Index, Index],
+                      fdt: tuple[Vector, Index, Index], xpos: Index, flat_base: Vector, rp_base: Vector,
+                      rd: Vector) -> None:  # pragma: no cover - compiled
+    """The state-independent part of _residuals at (v, S, Z): flat_base = F(v) + f0 but for the entries xpos (where
+    f0 holds the state), rp_base = flat_base - S there too, rd = q - <F, Z> (exact)."""
+    csr_matvec(fdt[0], fdt[1], fdt[2], v, flat_base)
+    keep = np.ones(f0.shape[0], dtype=np.bool_)
+    for i in range(xpos.shape[0]):
+        keep[xpos[i]] = False
+    for i in range(f0.shape[0]):
+        if keep[i]:
+            flat_base[i] += f0[i]
+    rp_base[:] = flat_base - s
+    adj = np.empty(v.shape[0])
+    csr_matvec(fd[0], fd[1], fd[2], z, adj)
+    rd[:] = q - adj
+
+
+@_jit
+def residuals_at_state(flat_base: Vector, s: Vector, xpos: Index, values: Vector, flat: Vector,
+                       rp: Vector) -> None:  # pragma: no cover - compiled
+    """_residuals' flat and rp for f0[xpos] = values, from prepare_residuals' output (the same arithmetic)."""
+    flat[:] = flat_base
+    for i in range(xpos.shape[0]):
+        j = xpos[i]
+        flat[j] = flat_base[j] + values[i]
+    rp[:] = flat - s
+
+
+@_jit
+def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector, prev: Vector, info: Vector,
+          state: Index,
           best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float, f0: Vector,
-          f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector, cert_tol: float, q: Vector,
+          f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector, cert_tol: float, cs: Vector,
+          cz: Vector, w: Vector, mat: Matrix, lo: Matrix, q: Vector,
           ntot: float, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index],
           r: int, c: int, cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index,
           rows: Index, cols: Index, dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
@@ -326,14 +385,18 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, prev: Vector,
     iterate is within gap_tol of the dual bound (t ah / dobj - 1 <= gap_tol, dobj = -<f0, Z>), when the
     iterate is optimal to tol (the residuals recomputed first), or when a step fails.
 
-    state = (iterations so far, residuals exact (1), updated (0) or not yet computed (-1), the last iteration
-    certified (-1: none)); a call continues where the last stopped (so a caller can check a clock between
-    calls). best <- (t, ah, gap, found, t_max) of the newest certified iterate, vbest <- that iterate. Returns
+    state = (iterations so far, residuals exact (1: rp, rd and flat = F(v) + f0 at the current v), updated (0)
+    or not yet computed (-1), the last iteration
+    certified (-1: none), whether (cs, cz, w, mat, lo) hold `prepare`'s factors of the current (S, Z) (1) or
+    not (0)); a call continues where the last stopped (so a caller can check a clock between calls). An
+    iteration uses the prepared factors when state[3] = 1 (the real-time iteration's preparation, done before
+    the state was known: railmpc_core.lmi.inloop), else prepares them itself; either way it leaves state[3] = 0.
+    best <- (t, ah, gap, found, t_max) of the newest certified iterate, vbest <- that iterate. Returns
     TRACK_ACCEPTED, TRACK_OPTIMAL, TRACK_BUDGET or TRACK_FAILED."""
-    flat, adj = np.empty(f0.shape[0]), np.empty(v.shape[0])
+    adj = np.empty(v.shape[0])
     a17 = layout[0, 0] + layout[0, 1] + 1  # (17h)[1, 1] = ah
     status = TRACK_BUDGET
-    flat_at = -1  # the iteration whose F(v) flat holds
+    flat_at = state[0] if state[1] == 1 else -1  # the iteration whose F(v) flat holds
     if state[1] < 0:
         _residuals(v, s, z, rp, rd, f0, q, fd, fdt, flat, adj)
         state[1], flat_at = 1, state[0]
@@ -366,8 +429,14 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, prev: Vector,
             state[1], flat_at = 1, state[0]
             continue
         state[1] = 0
-        code = ipm_step(v, s, z, rp, rd, mu, fraction, state[0] == 0, prev, info, q, ntot, boff, bn, fd, fdt, r, c,
-                        cmat, coff, bterms, pbase, n_pairs, gather, rows, cols, dense, fdense)
+        code = STEP_OK
+        if state[3] != 1:
+            code = prepare(s, z, boff, bn, fd, r, c, cmat, coff, bterms, pbase, n_pairs, gather, rows, cols, dense,
+                           fdense, cs, cz, w, mat, lo)
+        state[3] = 0
+        if code == STEP_OK:
+            code = direction_step(v, s, z, rp, rd, mu, fraction, state[0] == 0, prev, info, q, ntot, boff, bn, fd,
+                                  fdt, cs, cz, w, mat, lo)
         if code != STEP_OK:
             status = TRACK_FAILED
             break
@@ -385,15 +454,39 @@ def run_step(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Ve
                         d.dense, d.fdense))
 
 
-def run_track(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, prev: Vector, info: Vector,
-              state: Index, best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float,
-              f0: Vector, f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector,
-              cert_tol: float) -> int:
-    """track with the problem's StepData."""
-    d = data
-    return int(track(v, s, z, rp, rd, prev, info, state, best, vbest, budget, tol, fraction, gap_tol, f0, f0n, qn,
-                     layout, nx, om, xi, cert_tol, d.q, d.ntot, d.boff, d.bn, d.fd, d.fdt, d.r, d.c, d.cmat, d.coff,
-                     d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols, d.dense, d.fdense))
+def run_track(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector, prev: Vector,
+              info: Vector, state: Index, best: Vector, vbest: Vector, budget: int, tol: float, fraction: float,
+              gap_tol: float, f0: Vector, f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector,
+              cert_tol: float, factors: Factors) -> int:
+    """track with the problem's StepData and the factor buffers `factors`."""
+    d, f = data, factors
+    return int(track(v, s, z, rp, rd, flat, prev, info, state, best, vbest, budget, tol, fraction, gap_tol, f0, f0n, qn,
+                     layout, nx, om, xi, cert_tol, f.cs, f.cz, f.w, f.mat, f.lo, d.q, d.ntot, d.boff, d.bn, d.fd,
+                     d.fdt, d.r, d.c, d.cmat, d.coff, d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols, d.dense,
+                     d.fdense))
+
+
+@dataclass
+class Factors:
+    """Buffers for `prepare`'s output at one iterate: cs, cz (the inverse Cholesky factors of S and Z), w = S^-1
+    (flat, N), the Schur matrix mat and its Cholesky factor lo (m x m)."""
+
+    cs: Vector
+    cz: Vector
+    w: Vector
+    mat: Matrix
+    lo: Matrix
+
+    @classmethod
+    def empty(cls, n_flat: int, m: int) -> Factors:
+        return cls(np.empty(n_flat), np.empty(n_flat), np.empty(n_flat), np.empty((m, m)), np.empty((m, m)))
+
+
+def run_prepare(data: StepData, s: Vector, z: Vector, factors: Factors) -> int:
+    """prepare with the problem's StepData: the factors of the iterate (S, Z) into `factors`."""
+    d, f = data, factors
+    return int(prepare(s, z, d.boff, d.bn, d.fd, d.r, d.c, d.cmat, d.coff, d.bterms, d.pbase, d.n_pairs, d.gather,
+                       d.rows, d.cols, d.dense, d.fdense, f.cs, f.cz, f.w, f.mat, f.lo))
 
 
 def schur(data: StepData, w: Vector, z: Vector) -> Matrix:

@@ -7,7 +7,9 @@ older than the newest one and not far ahead of it (railmpc_core.loop.samples.Ahe
 plus twice the wall time since the newest, so one message stamped far in the future is rejected, not
 adopted); a repeated stamp (the lock-step sim re-asking) re-sends the command already computed for it, so
 the controller is stepped exactly once per sample. Otherwise u[k] = controller.step(m[k]) goes through the
-safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew, watchdog, latched e-stop) to the driver.
+safety layer (railmpc_core.loop.safety.SafeActuator: clamp, slew, watchdog, latched e-stop) to the driver;
+then, with the command out, a controller that prepares ahead (PreparesAhead: the real-time MPC's in-loop
+solver) does the state-independent half of its next step.
 For an estimated-state controller m[k] is the frame of sensor readings s[k], and its filter predicts with
 the force the safety layer let through. `values()` gives the diagnostics: the gain path of the last step
 and the count of each (railmpc_core.controllers.gain_path.GainPath), gain age (last and largest), the
@@ -48,6 +50,14 @@ class ReportsGainPath(Protocol):
     def solve_times_ms(self) -> list[float]: ...
 
 
+@runtime_checkable
+class PreparesAhead(Protocol):
+    """A controller with work for its next step that does not need the next measurement (the preparation
+    phase of a real-time iteration: railmpc_core.lmi.inloop.InLoopSolver.prepare), done after each command."""
+
+    def prepare(self) -> None: ...
+
+
 class ControlLoop:
     """See the module docstring. `period` (s) is the deadline of one step (the sample time)."""
 
@@ -60,6 +70,8 @@ class ControlLoop:
         self.estimator = controller if isinstance(controller, ScreenedEstimator) else None
         self.law = controller if self.estimator is None else self.estimator.inner.law  # the state-feedback law
         self.reporter = self.law if isinstance(self.law, ReportsGainPath) else None
+        self.preparer = self.law if isinstance(self.law, PreparesAhead) else None
+        self.prepare_sum = 0.0  # s spent preparing, after the commands
         self.linear_steps: Counter[GainPath] = Counter()
         self.steps = 0
         self.deadline_misses = 0
@@ -84,6 +96,10 @@ class ControlLoop:
         self.step_sum += elapsed
         if elapsed > self.period:
             self.deadline_misses += 1
+        if self.preparer is not None:  # the command is out: the next step's state-independent work now
+            t1 = self.timer()
+            self.preparer.prepare()
+            self.prepare_sum += self.timer() - t1
         return u
 
     @property
@@ -111,6 +127,7 @@ class ControlLoop:
             "solve_time_ms": 1e3 * self.step_last,
             "solve_time_max_ms": 1e3 * self.step_max,
             "solve_time_mean_ms": 1e3 * self.step_sum / max(self.steps, 1),
+            **({} if self.preparer is None else {"prepare_time_mean_ms": 1e3 * self.prepare_sum / max(self.steps, 1)}),
             "gain_age": 0 if self.reporter is None else self.reporter.gain_age,
             "gain_age_max": 0 if self.reporter is None else self.reporter.gain_age_max,
             "prediction_horizon": 0 if self.reporter is None else self.reporter.prediction_horizon,

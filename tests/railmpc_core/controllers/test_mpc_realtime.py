@@ -174,3 +174,27 @@ def test_the_prediction_is_the_model_under_clipped_f_inf_without_track_input(par
 def test_a_prediction_horizon_outside_0_50_samples_is_refused(params, horizon):
     with pytest.raises(ConfigError, match=f"prediction_horizon = {horizon!r} samples"):
         RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, prediction_horizon=horizon)
+
+
+def test_the_in_loop_solver_prepares_the_next_sample_after_the_command(params):
+    """inloop_budget = 1 along the binding dip: prepare() (the control loop calls it after each command) leaves
+    the in-loop solver's factors ready for the next sample, and the forces are those of a controller that
+    never prepares (the same arithmetic, split in two)."""
+    ahead = RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=10, inloop_budget=1)
+    inline = RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=10, inloop_budget=1)
+    track = cosine_feature_track(params, 0.1, depth=0.1, wavelength=5.0, start=0.02)
+    plant = Plant(discrete_model(params))
+    ready = 0
+    try:
+        for w in track.inputs():
+            m = plant.measure()
+            u = ahead.step(m)
+            np.testing.assert_array_equal(u, inline.step(m))
+            ahead.prepare()
+            assert ahead.inloop is not None
+            ready += int(ahead.inloop.state[3])
+            plant.advance(u, w)
+        assert ahead.path_counts[GainPath.TRACKED] > 0 and ready > 0, ahead.path_counts
+    finally:
+        ahead.close()
+        inline.close()

@@ -134,3 +134,29 @@ def test_the_in_loop_check_of_the_bounded_real_lmi_has_no_tolerance(solver, bind
     tracker.warm = True
     g = tracker.step(x)
     assert g is None or g.iterations == 1  # the start (certified by the tolerant check) was not taken
+
+
+def test_factors_prepared_between_samples_give_the_same_iterations(solver, binding_trajectory):
+    """The real-time iteration's split: the factors of the next first iteration computed after a sample
+    (prepare) instead of inside the next one, with the same arithmetic: the same gains, bit for bit."""
+    backend = solver.backend()
+    inline, ahead = InLoopSolver(backend, budget=1), InLoopSolver(backend, budget=1)
+    problem, x = backend.problem, binding_trajectory[0]
+    problem.set_f0(0, solver.formulation.f0_blocks_for(x)[0])
+    by_block = problem.f0.copy()
+    ahead.step(x)  # patches the state's entries of f0 only
+    np.testing.assert_array_equal(problem.f0, by_block)
+    ahead.reset()
+    assert not ahead.prepare(), "nothing to prepare before the first sample (no iterate yet)"
+    prepared = 0
+    for x in binding_trajectory[:20]:
+        a, b = inline.step(x), ahead.step(x)
+        assert (a is None) == (b is None)
+        if a is not None and b is not None:
+            assert (a.alpha2, a.iterations) == (b.alpha2, b.iterations) and np.array_equal(a.F, b.F)
+        assert np.array_equal(inline.v, ahead.v) and np.array_equal(inline.z, ahead.z)
+        prepared += ahead.prepare()
+        assert ahead.prepare(), "a second call finds them ready"
+    assert prepared == 20
+    ahead.reset()
+    assert not ahead.prepare(), "after a reset the next sample starts from the fixed start: nothing prepared"

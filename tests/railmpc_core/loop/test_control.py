@@ -88,3 +88,28 @@ def test_the_real_time_mpc_on_the_estimate_reports_its_gain_paths_too() -> None:
     values = loop.values()
     assert values["path"] == GainPath.CERTIFICATE and values["path_certificate"] == values["steps"] == 5
     assert values["sensor_non_finite"] == 0 and len(driver.writes) == 5
+
+
+def test_a_controller_that_prepares_ahead_is_asked_after_its_command_is_written() -> None:
+    """The real-time iteration's preparation (RealtimeMpcController.prepare: the in-loop solver's factors for
+    the next sample) runs once per step, after the driver has the command, and is not counted as step time."""
+    events: list[str] = []
+
+    class Preparing:
+        name = "preparing"
+
+        def step(self, m: np.ndarray) -> np.ndarray:
+            events.append("step")
+            return np.zeros(2)
+
+        def prepare(self) -> None:
+            events.append(f"prepare after {len(driver.writes)} writes")
+
+    loop, driver = loop_for(Preparing())
+    for k in range(3):
+        loop.on_measurement(k * DT_NS, measurement(0.0))
+    loop.on_measurement(2 * DT_NS, measurement(0.0))  # a repeat: the cached command, no step, nothing prepared
+    assert events == ["step", "prepare after 1 writes", "step", "prepare after 2 writes", "step",
+                      "prepare after 3 writes"]
+    assert "prepare_time_mean_ms" in loop.values()
+    assert "prepare_time_mean_ms" not in loop_for(make_controller("passive", load_params()))[0].values()
