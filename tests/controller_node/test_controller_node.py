@@ -3,6 +3,7 @@ refused parameter changes (a safety limit may only be tightened at run time)."""
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -48,8 +49,27 @@ class SensorStream:
 FAULT_DRIVERS = Path(__file__).parent / "fault_drivers"  # a driver installed as a third party's would be
 
 
+# a safety zero as the stalling_topic driver reports it (fault_drivers/railmpc_fault_drivers.py: SAFETY_ZERO):
+# timed on the controller process's monotonic clock from the fresh command written before it
+SAFETY_ZERO = re.compile(r"safety zero written ([0-9.]+) ms after the command stamped ([0-9]+) ns")
+HANG = "the control loop hangs at step 200"
+
+
+def safety_zeros(log: str) -> list[tuple[float, int]]:
+    """(s since the last fresh command, that command's stamp) of each safety zero the driver wrote."""
+    return [(float(gap_ms) * 1e-3, int(stamp)) for gap_ms, stamp in SAFETY_ZERO.findall(log)]
+
+
+def zeros_after_hang(log: str) -> list[tuple[float, int]]:
+    return safety_zeros(log.split(HANG, 1)[1]) if HANG in log else []
+
+
 @pytest.mark.realtime
 def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> None:
+    """The watchdog is judged by the controller's own clock (the driver's report of each write), not by when
+    the probe received the messages: a probe the host descheduled drains its queue late, and its best-effort
+    queue of one may even lose the last fresh command to the zero that follows it."""
+    timeout = 0.01
     domain = next_domain()
     with Graph(domain, tmp_path) as graph, Probe(domain) as probe:
         graph.env.update(PYTHONPATH=str(FAULT_DRIVERS), RAILMPC_STALL_AT_STEP="200")
@@ -61,7 +81,7 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
             skyhook_corner_hz=0.0,
             mode="realtime",
             driver="stalling_topic",
-            watchdog_timeout=0.01,
+            watchdog_timeout=timeout,
             realtime_priority=20,
         )
         wait_for(
@@ -71,15 +91,28 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
         )
         time.sleep(0.5)
         SensorStream(pub, 0.001).send(400)  # 1 kHz; the loop hangs at its 200th measurement
-        time.sleep(0.1)
+        wait_for(lambda: bool(zeros_after_hang(graph.log("controller"))), 5.0, "the watchdog's zero")
+        _, last_stamp = zeros_after_hang(graph.log("controller"))[0]
+        wait_for(lambda: any(cmd.safety and cmd.stamp_ns == last_stamp for _, cmd in commands), 5.0, "the zero")
+    # By the controller's clock: every zero (one per stall of the commands; a gap in the probe's own stream
+    # before the hang may trip the watchdog too) came the watchdog timeout after the command before it, never
+    # earlier (less the command's own path to the driver), and at most 5 ms later; the hang gives exactly one.
+    log = graph.log("controller")
+    for gap, stamp in safety_zeros(log):
+        assert timeout - 0.001 <= gap <= timeout + 0.005, (
+            f"zero force {1e3 * gap:.1f} ms after the command stamped {stamp} ns (watchdog {1e3 * timeout:g} ms)"
+        )
+    after_hang = zeros_after_hang(log)
+    assert len(after_hang) == 1, f"one safety zero expected after the hang, got {len(after_hang)}"
+    # On /railmpc/actuator as the probe got it: the ideal skyhook's commands, then that zero, marked as a
+    # safety zero and stamped as the last command it supersedes; the last message of the run.
     fresh = [(t, cmd) for t, cmd in commands if not cmd.safety]
-    zeros = [(t, cmd) for t, cmd in commands if cmd.safety]
     assert fresh and np.allclose(fresh[-1][1].forces, -800.0), "ideal skyhook: -80 kN s/m * 0.01 m/s"
-    assert len(zeros) == 1, f"one safety zero expected, got {len(zeros)}"
-    gap = zeros[0][0] - fresh[-1][0]
-    assert 0.0 < gap <= 0.010 + 0.005, f"zero force {1e3 * gap:.1f} ms after the last command (watchdog 10 ms)"
-    assert not zeros[0][1].forces.any() and zeros[0][1].stamp_ns == fresh[-1][1].stamp_ns
-    assert "the control loop hangs at step 200" in graph.log("controller")
+    t_zero, zero = commands[-1]
+    assert zero.safety and zero.stamp_ns == last_stamp and not zero.forces.any()
+    # the gap between the probe's receive times includes its own scheduling (a loose bound); the
+    # watchdog's timing is the controller-side check above
+    assert 0.0 < t_zero - fresh[-1][0] <= 0.5, f"zero force {1e3 * (t_zero - fresh[-1][0]):.1f} ms after (probe)"
 
 
 @pytest.mark.realtime

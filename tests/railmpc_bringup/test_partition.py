@@ -92,10 +92,22 @@ def test_a_cut_link_gives_zero_force_within_the_timeout_and_the_loop_resumes(
     # answered: a command for m[k] came at all. The share lost is the host's (0.56-0.90 seen on a 2-vCPU host
     # with the hypervisor stealing time), a loop that does not run answers none
     assert forces[:k_cut].mean() > 0.9 and answered[:k_cut].mean() > 0.3, "the loop ran before the cut"
-    # zero force from command_timeout after the cut (+5 samples: the last commands in flight, tick timing)
-    zero_from = k_cut + int(COMMAND_TIMEOUT / dt) + 5
+    # received: when the sim took the first command for each m[k] (its clock; NaN: none came). The link was
+    # down: no command for an m[k] published after the cut came before the link was up again
+    received = published + run["latency_s"]
+    assert not (received[k_cut:] < uncut).any(), "a command crossed the cut link"
+    # zero force from command_timeout after the last command the sim took before the link was up, by the sim's
+    # clock: it counts a command's age from when it took it, so a sim the host descheduled across the cut takes
+    # the last commands sent before it late and applies them for command_timeout from then (and, catching up
+    # its schedule, over more ticks than that); tick k (which applies u[k]) comes after m[k] went out
+    last_taken = float(received[received < uncut].max())
+    zero_from = int(np.searchsorted(published, last_taken + COMMAND_TIMEOUT, side="right"))
     # u[k] is chosen at the tick that publishes m[k+1]: the last one chosen with the link down is u[k_uncut - 2]
-    assert not forces[zero_from : k_uncut - 1].any(), "force applied with the link down"
+    applied = zero_from + np.flatnonzero(forces[zero_from : k_uncut - 1])
+    assert not applied.size, (
+        f"force applied with the link down: u[{applied[0]}], {1e3 * (published[applied[0]] - last_taken):.1f} ms "
+        f"(sim clock) after the last command the sim took; the cut at step {k_cut}"
+    )
     # the loop resumes: from the first of 50 samples in a row with force after the restore (at once, or about
     # 1 s later: 1.02 s in one of four runs here, Fast DDS resuming over UDP), within RESUME_S, and keeps running
     sustained = np.convolve(forces[k_restored:].astype(float), np.ones(50), "valid") == 50
