@@ -35,7 +35,8 @@ PARAMS = (
     ParamSpec(
         "command_timeout",
         REALTIME.command_timeout,
-        "realtime: zero force when the newest command is older than this, s (run time: lower only)",
+        "realtime: zero force when the newest command is older than this (counted from the measurement it "
+        "answers), s (run time: lower only)",
         low=0.001,
         high=1.0,
         tighten_only=True,

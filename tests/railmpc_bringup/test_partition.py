@@ -96,17 +96,17 @@ def test_a_cut_link_gives_zero_force_within_the_timeout_and_the_loop_resumes(
     # down: no command for an m[k] published after the cut came before the link was up again
     received = published + run["latency_s"]
     assert not (received[k_cut:] < uncut).any(), "a command crossed the cut link"
-    # zero force from command_timeout after the last command the sim took before the link was up, by the sim's
-    # clock: it counts a command's age from when it took it, so a sim the host descheduled across the cut takes
-    # the last commands sent before it late and applies them for command_timeout from then (and, catching up
-    # its schedule, over more ticks than that); tick k (which applies u[k]) comes after m[k] went out
-    last_taken = float(received[received < uncut].max())
-    zero_from = int(np.searchsorted(published, last_taken + COMMAND_TIMEOUT, side="right"))
+    # zero force from command_timeout after the measurement answered by the newest command the sim took before
+    # the link was up, by the sim's clock (a command's age counts from its measurement, however late a sim the
+    # host descheduled across the cut takes it); u[k] is applied at a tick after m[k] went out
+    j_last = int(np.flatnonzero(received < uncut).max())
+    answered_at = float(published[j_last])
+    zero_from = int(np.searchsorted(published, answered_at + COMMAND_TIMEOUT, side="right"))
     # u[k] is chosen at the tick that publishes m[k+1]: the last one chosen with the link down is u[k_uncut - 2]
     applied = zero_from + np.flatnonzero(forces[zero_from : k_uncut - 1])
     assert not applied.size, (
-        f"force applied with the link down: u[{applied[0]}], {1e3 * (published[applied[0]] - last_taken):.1f} ms "
-        f"(sim clock) after the last command the sim took; the cut at step {k_cut}"
+        f"force applied with the link down: u[{applied[0]}], {1e3 * (published[applied[0]] - answered_at):.1f} ms "
+        f"(sim clock) after m[{j_last}], which the last command the sim took answers; the cut at step {k_cut}"
     )
     # the loop resumes: from the first of 50 samples in a row with force after the restore (at once, or about
     # 1 s later: 1.02 s in one of four runs here, Fast DDS resuming over UDP), within RESUME_S, and keeps running

@@ -5,9 +5,11 @@ The node waits for each deadline t0 + k dt (taking commands and track samples as
 
 - the command applied is the newest one held; it is late when it does not answer m[k-1], and replaced
   by zero force when it is older than `command_timeout` (the actuator-side watchdog: a dead controller
-  cannot leave a force applied); each stretch of such zero-force ticks is an outage (the controller died,
-  stalled, or the network between it and the sim was cut), counted in `command_outages`, the longest in
-  `command_outage_max_s` (its ticks times dt);
+  cannot leave a force applied). Its age counts from when the measurement it answers went out, not from
+  when the command was taken: a sim the host descheduled takes the commands queued meanwhile only when it
+  runs again, and those answer measurements that may be long gone. Each stretch of such zero-force ticks
+  is an outage (the controller died, stalled, or the network between it and the sim was cut), counted
+  in `command_outages`, the longest in `command_outage_max_s` (its ticks times dt);
 - a late command whose m[k-1] went out more than SIM_BEHIND periods after its deadline (the sim itself
   was stalled) is also counted in `late_commands_sim_behind`;
 - w[k-1] missing: the last sample is held for at most `track_hold` samples (counted in `late_track`);
@@ -33,8 +35,9 @@ SIM_BEHIND = 0.25  # periods: m[k] published later than this after its deadline 
 
 @dataclass(frozen=True)
 class RealtimeLimits:
-    """command_timeout: s of wall time a command stays valid; track_hold: samples w may be held; max_lag: s
-    behind schedule beyond which the schedule restarts from now (a stall) instead of catching up."""
+    """command_timeout: s of wall time a command stays valid after the measurement it answers went out;
+    track_hold: samples w may be held; max_lag: s behind schedule beyond which the schedule restarts from now
+    (a stall) instead of catching up."""
 
     command_timeout: float = 0.01
     track_hold: int = 100
@@ -48,7 +51,7 @@ class RealtimeTicker:
         self.run, self.limits, self.announce_every = run, limits, announce_every
         self.dt = run.plant.model.dt
         self.t0 = 0.0
-        self.newest: tuple[int, Vector, float] | None = None  # (step answered, forces, receive time)
+        self.newest: tuple[int, Vector, float] | None = None  # (step answered, forces, when its m went out)
         self.w_hold = ZERO.copy()
         self.held = 0  # consecutive samples with the track held
         self.timed_out = 0  # consecutive ticks with the newest command timed out (the current outage)
@@ -68,7 +71,7 @@ class RealtimeTicker:
         j = run.command_step(stamp_ns)
         if safety:
             run.counters.safety_zeros += 1
-        self.newest = (j, forces, received)
+        self.newest = (j, forces, run.pub_time[j])
         if not safety and j < run.n and run.latency[j] != run.latency[j]:  # NaN: the first command for step j
             run.latency[j] = received - run.pub_time[j]
         return []
@@ -111,7 +114,7 @@ class RealtimeTicker:
         c = run.counters
         newest = self.newest
         late = True
-        if newest is None or now - newest[2] > self.limits.command_timeout:
+        if newest is None or not now - newest[2] <= self.limits.command_timeout:  # (NaN: not valid)
             u = ZERO
             if newest is not None:
                 self._timed_out()

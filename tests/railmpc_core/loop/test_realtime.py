@@ -131,3 +131,21 @@ def test_the_actuator_side_clamps_slews_and_obeys_the_estop_whoever_commands(clo
     clock.advance(DT)
     t.tick(clock())
     assert not t.run.u_rec[2].any()
+
+
+def test_a_command_taken_late_is_as_old_as_the_measurement_it_answers(clock: FakeClock) -> None:
+    """The sim descheduled for 15 ms takes, when it runs again, the command that answered m[1] while it was
+    away: just received, but the state it was computed from is 15 ms old, past the 10 ms command_timeout, so
+    the catch-up ticks apply zero force, not that command."""
+    t = ticker(clock, command_timeout=0.01)
+    t.start(clock())
+    t.on_command(0, np.array([2.0, 2.0]), False, clock())
+    clock.advance(DT)
+    m1 = t.tick(clock())
+    assert m1 is not None
+    clock.advance(0.015)  # descheduled; the command for m[1] waited in the queue
+    t.on_command(m1.stamp_ns, np.array([9.0, 9.0]), False, clock())
+    assert t.time_left(clock()) == 0.0
+    t.tick(clock())  # a catch-up tick: sample 1
+    assert not t.run.u_rec[1].any() and t.run.counters.command_timeouts == 1
+    np.testing.assert_array_equal(t.run.u_rec[0], [2.0, 2.0])
