@@ -9,7 +9,8 @@ in a thread of the loop's process holds the GIL in chunks of milliseconds (docs/
   (railmpc_core.lmi.certified.CertifiedGain, each tagged with the sample whose state it was solved for);
 - the child builds its own LmiMpcSolver from the same model and configuration, solves the states it is
   handed (`budget` 0) or runs that many IPM iterations on each from the last one's iterate (`budget` N,
-  OfferSolver), and certifies each result ((18) checked, the cap of (19)-(20) computed: the x-independent
+  OfferSolver; once an answer is sent, it prepares the next offer's first iteration: InLoopSolver.prepare),
+  and certifies each result ((18) checked, the cap of (19)-(20) computed: the x-independent
   part of the check stays out of the loop); results come back through a pipe and are picked up without
   blocking.
 
@@ -80,6 +81,13 @@ class OfferSolver:
             gain = certified_gain(g.F, g.Q / g.alpha2, g.cap, k)
         return gain, "tracked" if gain is not None else "not certified", (time.perf_counter() - t0) * 1e3
 
+    def prepare(self) -> None:
+        """After a result has left: the IPM iterations' preparation for the next offer (InLoopSolver.prepare,
+        the state-independent half of its first iteration), so that an offer's answer waits only for the
+        rest; nothing for full solves."""
+        if self.tracker is not None:
+            self.tracker.prepare()
+
 
 def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float, budget: int) -> None:
     solver = OfferSolver(model, config, w_variance, budget)
@@ -90,6 +98,7 @@ def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_varianc
             break
         k, x = msg
         conn.send(("result", (k, *solver.solve(int(k), np.asarray(x)))))
+        solver.prepare()
 
 
 def _spawn_single_threaded(proc: mp.process.BaseProcess) -> None:
@@ -203,6 +212,7 @@ class DelayedLmiSolver:
             self._pending = None
         if self._pending is None:
             gain, _status, ms = self.offers.solve(k, np.asarray(x, dtype=float))
+            self.offers.prepare()
             self.solve_ms.append(ms)
             self._pending = (k + self.latency, gain)
 

@@ -37,7 +37,8 @@ def test_with_a_budget_the_solver_process_returns_certified_iterates_of_consecut
                                                                                           binding_trajectory):
     """budget = 1: one IPM iteration per offered state from the last state's iterate; what comes back is certified
     at its own state (CertifiedGain: x'Px + gamma^2 wbar^2 <= cap), and its alpha^2 there is at least the
-    optimum."""
+    optimum. The child prepares the next offer's first iteration after each answer: its gains are those of the
+    same iterations run without that (an OfferSolver in this process, never prepared)."""
     cfg = LmiConfig(u_max=60e3, defl_max=0.06)
     cold = LmiMpcSolver(model, LmiConfig(u_max=60e3, defl_max=0.06, use_tracking=False), w_variance=w_variance)
     with BackgroundLmiSolver(model, cfg, w_variance, budget=1) as bg:
@@ -47,6 +48,11 @@ def test_with_a_budget_the_solver_process_returns_certified_iterates_of_consecut
             assert bg.wait_idle(20.0)
             got += bg.received()
     assert len(got) >= 6  # 9 of these 20 (the first from the fixed start)
+    inline = OfferSolver(model, cfg, w_variance, budget=1)
+    unprepared = {k: inline.solve(k, x)[0] for k, x in enumerate(binding_trajectory[:20])}
+    for g in got:
+        same = unprepared[g.k]
+        assert same is not None and np.array_equal(g.F, same.F) and g.cap == same.cap
     for g in got:
         x = binding_trajectory[g.k]
         alpha2 = float(x @ g.P @ x) + cold.g2w2
