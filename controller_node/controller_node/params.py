@@ -13,8 +13,9 @@ from typing import Any
 from railmpc_core.actuator import ActuatorParams, parse_actuator
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, STATE_SOURCES, ControllerOptions, make_controller
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON
+from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON, MAX_SOLVER_PRIORITY
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
+from railmpc_core.errors import ConfigError
 from railmpc_core.estimator import DELAY_MODELS
 from railmpc_core.graph import MODES
 from railmpc_core.lmi.config import BACKENDS, DEFAULT_BACKEND, DEFAULT_WBAR, LmiConfig
@@ -67,6 +68,14 @@ MPC_PARAMS = (
         True,
         0,
         50,
+    ),
+    ParamSpec(
+        "mpc_solver_priority",
+        0,
+        "realtime: SCHED_FIFO priority of the solver process, below realtime_priority (0: normal scheduling)",
+        True,
+        0,
+        MAX_SOLVER_PRIORITY,
     ),
     ParamSpec(
         "mpc_prediction_horizon",
@@ -151,10 +160,14 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     """The controller the parameters name; in real time the MPC's SDPs run in a process of their own, on the
     state or on its estimate (not for the gain designed for the actuators: that one is linear)."""
     aware = design_actuator(p)
+    solver_priority, loop_priority = int(p["mpc_solver_priority"]), int(p["realtime_priority"])
+    if solver_priority > 0 and solver_priority >= loop_priority:
+        raise ConfigError(f"node '{NODE_NAME}': mpc_solver_priority = {solver_priority} must be below "
+                          f"realtime_priority = {loop_priority}, or the solver process would preempt the loop")
     estimated = p["state_source"] == "estimated"
     sensors = sensor_config(p, f"node '{NODE_NAME}'") if estimated else None
     age = int(p["mpc_max_gain_age"]) if p["mode"] == "realtime" and aware is None else None
     options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p), p["state_source"], sensors,
                                 p["delay_model"], aware, age, int(p["mpc_inloop_budget"]), int(p["mpc_solver_budget"]),
-                                int(p["mpc_prediction_horizon"]))
+                                int(p["mpc_prediction_horizon"]), int(p["mpc_solver_priority"]))
     return make_controller(p["controller"], vehicle, options)

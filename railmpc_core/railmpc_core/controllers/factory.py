@@ -43,6 +43,7 @@ class ControllerOptions:
     realtime_inloop_budget: int = 0  # real-time MPC: IPM iterations at x[k] inside the cycle (0: off)
     realtime_solver_budget: int = 0  # real-time MPC: IPM iterations per state in the solver process (0: full)
     realtime_prediction_horizon: int = 0  # real-time MPC: the solver process solves for x[k + this] predicted
+    realtime_solver_priority: int = 0  # real-time MPC: SCHED_FIFO priority of the solver process (0: normal)
 
 
 def make_controller(name: str, p: VehicleParams, options: ControllerOptions | None = None) -> Controller:
@@ -70,7 +71,8 @@ def make_controller(name: str, p: VehicleParams, options: ControllerOptions | No
         return RealtimeMpcController(p, o.mpc or MpcConfig(), o.realtime_max_gain_age,
                                      inloop_budget=o.realtime_inloop_budget,
                                      solver_budget=o.realtime_solver_budget,
-                                     prediction_horizon=o.realtime_prediction_horizon)
+                                     prediction_horizon=o.realtime_prediction_horizon,
+                                     solver_priority=o.realtime_solver_priority)
     if name == "mpc":  # imported here: the LMI machinery is not needed by the other controllers
         from railmpc_core.controllers.mpc import mpc_from_args
 

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 MpcConfig = LmiConfig  # one configuration dataclass for the solver and the controller
 DEFAULT_MAX_GAIN_AGE = 10_000  # samples: the real-time MPC drops SDP gains solved for older states (docs/lmi.md, 6)
 MAX_PREDICTION_HORIZON = 50  # samples: the farthest the real-time MPC predicts the state it hands its solver
+MAX_SOLVER_PRIORITY = 98  # SCHED_FIFO 1-99 for the real-time MPC's solver process, kept below the loop's own
 
 
 class MpcController:
@@ -47,6 +48,7 @@ class MpcController:
         self.name = "mpc"
         self.gain_age = self.gain_age_max = 0  # the gain is always solved for the current state
         self.prediction_horizon = 0  # for x[k] itself
+        self.solver_priority = 0  # no solver process: the LMI is solved inline
         self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)  # the newest SDP solve times
         self.last_result: LmiResult | None = None  # the LMI result of the last step
         self.path_counts: Counter[GainPath] = Counter()

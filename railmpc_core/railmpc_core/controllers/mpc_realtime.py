@@ -38,7 +38,7 @@ import numpy as np
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.controllers.gain_path import GainPath
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON, MpcConfig
+from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON, MAX_SOLVER_PRIORITY, MpcConfig
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import IpmBackend
 from railmpc_core.lmi.background import BackgroundLmiSolver, DelayedLmiSolver
@@ -73,19 +73,25 @@ class RealtimeMpcController:
     the last state's iterate (railmpc_core.lmi.background.OfferSolver), so a gain comes back as soon as
     those iterations are done (~0.6 ms of CPU for one; when the child gets a core) instead of after a full
     solve (docs/lmi.md, "The same iteration in the solver process"). prediction_horizon: h samples (module
-    docstring; 0: the child solves for x[k])."""
+    docstring; 0: the child solves for x[k]). solver_priority: > 0, the child process runs SCHED_FIFO at this
+    priority (below the loop's own, so that the loop preempts it; `solver_priority` then says what the OS
+    granted: -1 refused), 0 normal scheduling."""
 
     name = "mpc"
 
     def __init__(self, p: VehicleParams, config: MpcConfig, max_gain_age: int = DEFAULT_MAX_GAIN_AGE,
                  source: str = "mpc", fallback: str = DEFAULT_FALLBACK, latency: int | None = None,
-                 inloop_budget: int = 0, solver_budget: int = 0, prediction_horizon: int = 0) -> None:
+                 inloop_budget: int = 0, solver_budget: int = 0, prediction_horizon: int = 0,
+                 solver_priority: int = 0) -> None:
         cfg = config.validated(source)
         if fallback not in FALLBACKS:
             raise ConfigError(f"{source}: fallback = {fallback!r} (expected one of: {', '.join(FALLBACKS)})")
         if not (isinstance(prediction_horizon, int) and 0 <= prediction_horizon <= MAX_PREDICTION_HORIZON):
             raise ConfigError(f"{source}: prediction_horizon = {prediction_horizon!r} samples (expected an integer "
                               f"0-{MAX_PREDICTION_HORIZON})")
+        if not (isinstance(solver_priority, int) and 0 <= solver_priority <= MAX_SOLVER_PRIORITY):
+            raise ConfigError(f"{source}: solver_priority = {solver_priority!r} (expected an integer "
+                              f"0-{MAX_SOLVER_PRIORITY}: 0 normal scheduling, else SCHED_FIFO)")
         model, w_variance = discrete_model(p), sample_variance(p)
         self.prediction_horizon = prediction_horizon
         self._a, self._b2 = np.asarray(model.A, dtype=float), np.asarray(model.B2, dtype=float)
@@ -97,8 +103,10 @@ class RealtimeMpcController:
         self.u_max = cfg.u_max
         self.background: GainSource | None = None
         if self.solver.constrained:
-            self.background = (BackgroundLmiSolver(model, cfg, w_variance, budget=solver_budget) if latency is None
+            self.background = (BackgroundLmiSolver(model, cfg, w_variance, budget=solver_budget,
+                                                   priority=solver_priority) if latency is None
                                else DelayedLmiSolver(model, cfg, w_variance, latency, budget=solver_budget))
+        self.solver_priority = getattr(self.background, "priority_granted", 0)  # the delayed stand-in: none
         self.inloop: InLoopSolver | None = None
         backend = self.solver.backend() if self.solver.constrained else None
         if inloop_budget > 0 and isinstance(backend, IpmBackend):

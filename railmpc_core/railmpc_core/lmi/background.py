@@ -89,9 +89,21 @@ class OfferSolver:
             self.tracker.prepare()
 
 
-def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float, budget: int) -> None:
+def _fifo(priority: int) -> int:
+    """SCHED_FIFO at `priority` for this process (0: leave it as it is); the priority granted, -1 if refused."""
+    if priority <= 0:
+        return 0
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):  # not permitted (no CAP_SYS_NICE / rtprio limit), or not Linux
+        return -1
+    return priority
+
+
+def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float, budget: int,
+            priority: int) -> None:
     solver = OfferSolver(model, config, w_variance, budget)
-    conn.send(("ready", None))
+    conn.send(("ready", _fifo(priority)))
     while True:
         msg = conn.recv()
         if msg is None:
@@ -118,19 +130,21 @@ def _spawn_single_threaded(proc: mp.process.BaseProcess) -> None:
 
 class BackgroundLmiSolver:
     """See the module docstring. `start_timeout_s` bounds the wait for the child to build its solver; `budget`:
-    what the child does with a state (OfferSolver)."""
+    what the child does with a state (OfferSolver); `priority` > 0: the child runs SCHED_FIFO at it once its
+    solver is built (`priority_granted`: that priority, 0 for normal scheduling, -1 where the OS refused it)."""
 
     def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float,
-                 start_timeout_s: float = 60.0, budget: int = 0) -> None:
+                 start_timeout_s: float = 60.0, budget: int = 0, priority: int = 0) -> None:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker, args=(child, model, config, w_variance, budget), daemon=True)
+        self._proc = ctx.Process(target=_worker, args=(child, model, config, w_variance, budget, priority),
+                                 daemon=True)
         self.budget = budget
         _spawn_single_threaded(self._proc)
         if not self._conn.poll(start_timeout_s):
             self.close()
             raise RuntimeError("LMI background solver did not start")
-        self._conn.recv()
+        self.priority_granted = int(self._conn.recv()[1])
         self._in_flight: int | None = None
         self._received: list[CertifiedGain] = []
         self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)

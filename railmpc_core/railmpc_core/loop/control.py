@@ -45,6 +45,7 @@ class ReportsGainPath(Protocol):
     gain_age: int
     gain_age_max: int
     prediction_horizon: int  # samples: gains solved for the state predicted this far ahead (gain_age counts from it)
+    solver_priority: int  # the solver process's SCHED_FIFO priority (0: normal scheduling, -1: refused by the OS)
     path_counts: Counter[GainPath]
 
     def solve_times_ms(self) -> list[float]: ...
@@ -131,6 +132,7 @@ class ControlLoop:
             "gain_age": 0 if self.reporter is None else self.reporter.gain_age,
             "gain_age_max": 0 if self.reporter is None else self.reporter.gain_age_max,
             "prediction_horizon": 0 if self.reporter is None else self.reporter.prediction_horizon,
+            "solver_priority": 0 if self.reporter is None else self.reporter.solver_priority,
             **self._solve_percentiles(),
             **{f"path_{p}": n for p, n in sorted(counts.items())},
             "deadline_misses": self.deadline_misses,

@@ -176,6 +176,12 @@ def test_a_prediction_horizon_outside_0_50_samples_is_refused(params, horizon):
         RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, prediction_horizon=horizon)
 
 
+@pytest.mark.parametrize("priority", [-1, 99, 2.5])
+def test_a_solver_priority_outside_0_98_is_refused(params, priority):
+    with pytest.raises(ConfigError, match=rf"solver_priority = {priority!r} \(expected an integer 0-98"):
+        RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, solver_priority=priority)
+
+
 def test_the_in_loop_solver_prepares_the_next_sample_after_the_command(params):
     """inloop_budget = 1 along the binding dip: prepare() (the control loop calls it after each command) leaves
     the in-loop solver's factors ready for the next sample, and the forces are those of a controller that
