@@ -25,7 +25,11 @@ def test_track_follows_the_step_handshake(tmp_path: Path) -> None:
         samples = probe.record(c.TRACK_TOPIC, c.JointState, c.TRACK_QOS, decode_track)
         step = probe.publisher(c.STEP_TOPIC, c.Header, c.STEP_QOS)
         graph.start("track", track=f"csv:{csv}")
-        wait_for(lambda: step.get_subscription_count() > 0, 30.0, "the track node")
+        wait_for(lambda: step.get_subscription_count() > 0 and probe.node.count_publishers(c.TRACK_TOPIC) > 0, 30.0,
+                 "the track node")
+        # both directions matched, as the sim waits before step 0 (contract.START_SETTLE): a track sample sent
+        # before the node's writer has matched this reader is lost for it (volatile), and the count is exact
+        time.sleep(c.START_SETTLE)
         step.publish(encode_step(0, run))
         wait_for(lambda: len(samples) == c.LOOKAHEAD + 1, 10.0, "the look-ahead window")
         step.publish(encode_step(4_000_000, run))
