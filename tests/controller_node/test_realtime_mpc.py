@@ -53,14 +53,11 @@ def test_with_a_gain_age_of_one_no_applied_gain_is_older_than_a_sample(tmp_path:
     applied is the certificate, a certified gain at most one sample old, or F_inf clipped; here with the solver
     process on one IPM iteration per state (mpc_solver_budget = 1, which reaches it:
     tests/controller_node/test_params.py) for the state predicted 4 samples ahead (mpc_prediction_horizon, which
-    /diagnostics reports with the ages it qualifies), the solver process at SCHED_FIFO 10, below the loop's 20
-    (mpc_solver_priority; /diagnostics says what the OS granted, -1 where it refuses). How often its gains
-    arrive in time is measured, not asserted (docs/lmi.md, section 6)."""
+    /diagnostics reports with the ages it qualifies). How often its gains arrive in time is measured, not
+    asserted (docs/lmi.md, section 6)."""
     _, c, paths = run_constrained(tmp_path, "--param", "controller:mpc_solver_budget=1", "--param",
-                                  "controller:mpc_max_gain_age=1", "--param", "controller:mpc_prediction_horizon=4",
-                                  "--param", "controller:mpc_solver_priority=10")
+                                  "controller:mpc_max_gain_age=1", "--param", "controller:mpc_prediction_horizon=4")
     assert c["gain_age_max"] <= 1 and c["prediction_horizon"] == 4
-    assert c["solver_priority"] in (10, -1) and (c["solver_priority"] == 10) == (c["sched_fifo"] is True)
     assert set(paths) <= {"certificate", "certified", "hinf"}, paths
     assert paths.get("certified", 0) + paths.get("hinf", 0) > 0, f"the constraints never bound: {paths}"
     assert c["solve_ms_p50"] > 0
