@@ -94,6 +94,7 @@ class ControllerNode(Node):
         self.create_timer(p["diagnostics_period"], self.publish_diagnostics)
         self.safety.start()
         self.tuning.apply()
+        self.keep_solver_below_the_loop()
         if self.realtime:
             quiet_gc()  # here, not at the first sample: a full collection takes ~15 ms
         self.get_logger().info(f"controller '{self.controller.name}', driver '{p['driver']}', mode {p['mode']}")
@@ -124,6 +125,18 @@ class ControllerNode(Node):
             self.loop.on_measurement(stamp_ns, values)
         except MessageError as err:
             self.rejections.note(err)
+
+    def keep_solver_below_the_loop(self) -> None:
+        """A solver process granted SCHED_FIFO (mpc_solver_priority) while this loop's own was refused would preempt
+        the loop: it goes back to normal scheduling, with a warning."""
+        law = self.loop.reporter
+        if self.realtime and not self.tuning.fifo and law is not None and law.solver_priority > 0:
+            from railmpc_core.controllers.mpc_realtime import RealtimeMpcController
+
+            if isinstance(law, RealtimeMpcController):
+                law.solver_normal_scheduling()
+                self.get_logger().warning("mpc_solver_priority: the control loop did not get SCHED_FIFO, so the "
+                                          "solver process runs on normal scheduling too")
 
     def on_estop(self, msg: c.Bool) -> None:
         try:

@@ -161,7 +161,8 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     state or on its estimate (not for the gain designed for the actuators: that one is linear)."""
     aware = design_actuator(p)
     solver_priority, loop_priority = int(p["mpc_solver_priority"]), int(p["realtime_priority"])
-    if solver_priority > 0 and solver_priority >= loop_priority:
+    solver_process = p["mode"] == "realtime" and p["controller"] == "mpc"
+    if solver_process and solver_priority > 0 and solver_priority >= loop_priority:
         raise ConfigError(f"node '{NODE_NAME}': mpc_solver_priority = {solver_priority} must be below "
                           f"realtime_priority = {loop_priority}, or the solver process would preempt the loop")
     estimated = p["state_source"] == "estimated"

@@ -23,7 +23,7 @@ sim:
     mode: "lockstep"  # lockstep (deterministic) or realtime (1 kHz wall clock). read-only.
     force_source: "command"  # the force applied to the vehicle: command (/railmpc/actuator, an ideal actuator) or measured (/railmpc/actuator/measured, what the actuators applied). read-only.
     duration: 2.0  # run length, s (the track node follows it) [0.001, 100000.0]. read-only.
-    command_timeout: 0.01  # realtime: zero force when the newest command is older than this (counted from the measurement it answers), s (run time: lower only) [0.001, 1.0].
+    command_timeout: 0.01  # realtime: zero force when the newest command is older than this (counted from the measurement it answers; an on-time command is one period old when applied), s (run time: lower only) [0.002, 1.0].
     track_hold: 100  # realtime: a missing track sample is replaced by the last one at most this many samples in a row, then the run stops with a fault [0, 1000]. read-only.
     actuator_max_force: 50000.0  # the actuator's rating: it never applies more, whatever it is commanded, N per actuator [1.0, 1000000.0]. read-only.
     actuator_slew_rate: 20000000.0  # the actuator's own slew-rate limit (zero force is applied at once), N/s [1.0, 1000000000000.0]. read-only.

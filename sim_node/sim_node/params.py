@@ -36,8 +36,8 @@ PARAMS = (
         "command_timeout",
         REALTIME.command_timeout,
         "realtime: zero force when the newest command is older than this (counted from the measurement it "
-        "answers), s (run time: lower only)",
-        low=0.001,
+        "answers; an on-time command is one period old when applied), s (run time: lower only)",
+        low=0.002,
         high=1.0,
         tighten_only=True,
     ),

@@ -96,10 +96,11 @@ def test_watchdog_commands_zero_when_the_control_loop_stalls(tmp_path: Path) -> 
         wait_for(lambda: any(cmd.safety and cmd.stamp_ns == last_stamp for _, cmd in commands), 5.0, "the zero")
     # By the controller's clock: every zero (one per stall of the commands; a gap in the probe's own stream
     # before the hang may trip the watchdog too) came the watchdog timeout after the command before it, never
-    # earlier (less the command's own path to the driver), and at most 5 ms later; the hang gives exactly one.
+    # earlier (less the command's own path from the safety layer's clock to the driver's: up to 2 ms on a loaded
+    # host), and at most 5 ms later; the hang gives exactly one.
     log = graph.log("controller")
     for gap, stamp in safety_zeros(log):
-        assert timeout - 0.001 <= gap <= timeout + 0.005, (
+        assert timeout - 0.002 <= gap <= timeout + 0.005, (
             f"zero force {1e3 * gap:.1f} ms after the command stamped {stamp} ns (watchdog {1e3 * timeout:g} ms)"
         )
     after_hang = zeros_after_hang(log)

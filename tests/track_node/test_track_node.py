@@ -25,8 +25,8 @@ def test_track_follows_the_step_handshake(tmp_path: Path) -> None:
         samples = probe.record(c.TRACK_TOPIC, c.JointState, c.TRACK_QOS, decode_track)
         step = probe.publisher(c.STEP_TOPIC, c.Header, c.STEP_QOS)
         graph.start("track", track=f"csv:{csv}")
-        wait_for(lambda: step.get_subscription_count() > 0 and probe.node.count_publishers(c.TRACK_TOPIC) > 0, 30.0,
-                 "the track node")
+        reader = next(s for s in probe.node.subscriptions if s.topic_name == c.TRACK_TOPIC)
+        wait_for(lambda: step.get_subscription_count() > 0 and reader.get_publisher_count() > 0, 30.0, "the track node")
         # both directions matched, as the sim waits before step 0 (contract.START_SETTLE): a track sample sent
         # before the node's writer has matched this reader is lost for it (volatile), and the count is exact
         time.sleep(c.START_SETTLE)

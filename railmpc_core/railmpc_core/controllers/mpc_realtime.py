@@ -166,6 +166,13 @@ class RealtimeMpcController:
         self.path_counts[path] += 1
         return u
 
+    def solver_normal_scheduling(self) -> None:
+        """The solver process back on normal scheduling (the loop's own SCHED_FIFO was refused: a FIFO child would
+        preempt it); `solver_priority` becomes 0."""
+        if isinstance(self.background, BackgroundLmiSolver):
+            self.background.normal_scheduling()
+            self.solver_priority = self.background.priority_granted
+
     def prepare(self) -> None:
         """After the command of this sample: the in-loop solver's preparation for the next one (its factors at
         the current iterate: InLoopSolver.prepare); nothing without `inloop_budget`."""

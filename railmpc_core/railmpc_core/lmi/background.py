@@ -159,6 +159,12 @@ class BackgroundLmiSolver:
                 if isinstance(gain, CertifiedGain):
                     self._received.append(gain)
 
+    def normal_scheduling(self) -> None:
+        """Put the child back on normal scheduling (when the loop it serves did not get SCHED_FIFO itself)."""
+        if self.priority_granted > 0 and self._proc.pid is not None:
+            os.sched_setscheduler(self._proc.pid, os.SCHED_OTHER, os.sched_param(0))
+            self.priority_granted = 0
+
     def busy(self, k: int) -> bool:
         """Whether an offer for sample k would be dropped now: a state is still in flight (never waits)."""
         self._drain()

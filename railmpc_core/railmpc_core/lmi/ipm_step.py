@@ -342,11 +342,11 @@ def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vect
 
 
 @_jit
-def prepare_residuals(v: Vector, s: Vector, z: Vector, f0: Vector, q: Vector, fd: tuple[Vector, Index, Index],
-                      fdt: tuple[Vector, Index, Index], xpos: Index, flat_base: Vector, rp_base: Vector,
+def prepare_residuals(v: Vector, z: Vector, f0: Vector, q: Vector, fd: tuple[Vector, Index, Index],
+                      fdt: tuple[Vector, Index, Index], xpos: Index, flat_base: Vector,
                       rd: Vector) -> None:  # pragma: no cover - compiled
-    """The state-independent part of _residuals at (v, S, Z): flat_base = F(v) + f0 but for the entries xpos (where
-    f0 holds the state), rp_base = flat_base - S there too, rd = q - <F, Z> (exact)."""
+    """The state-independent part of _residuals at (v, Z): flat_base = F(v) + f0 but for the entries xpos (where
+    f0 holds the state), rd = q - <F, Z> (exact)."""
     csr_matvec(fdt[0], fdt[1], fdt[2], v, flat_base)
     keep = np.ones(f0.shape[0], dtype=np.bool_)
     for i in range(xpos.shape[0]):
@@ -354,7 +354,6 @@ def prepare_residuals(v: Vector, s: Vector, z: Vector, f0: Vector, q: Vector, fd
     for i in range(f0.shape[0]):
         if keep[i]:
             flat_base[i] += f0[i]
-    rp_base[:] = flat_base - s
     adj = np.empty(v.shape[0])
     csr_matvec(fd[0], fd[1], fd[2], z, adj)
     rd[:] = q - adj
@@ -390,7 +389,7 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector,
     certified (-1: none), whether (cs, cz, w, mat, lo) hold `prepare`'s factors of the current (S, Z) (1) or
     not (0)); a call continues where the last stopped (so a caller can check a clock between calls). An
     iteration uses the prepared factors when state[3] = 1 (the real-time iteration's preparation, done before
-    the state was known: railmpc_core.lmi.inloop), else prepares them itself; either way it leaves state[3] = 0.
+    the state was known: railmpc_core.lmi.inloop), else prepares them itself; an iteration leaves state[3] = 0.
     best <- (t, ah, gap, found, t_max) of the newest certified iterate, vbest <- that iterate. Returns
     TRACK_ACCEPTED, TRACK_OPTIMAL, TRACK_BUDGET or TRACK_FAILED."""
     adj = np.empty(v.shape[0])

@@ -71,7 +71,8 @@ class ControlLoop:
         self.estimator = controller if isinstance(controller, ScreenedEstimator) else None
         self.law = controller if self.estimator is None else self.estimator.inner.law  # the state-feedback law
         self.reporter = self.law if isinstance(self.law, ReportsGainPath) else None
-        self.preparer = self.law if isinstance(self.law, PreparesAhead) else None
+        # (isinstance checks only that the attribute exists)
+        self.preparer = self.law if isinstance(self.law, PreparesAhead) and callable(self.law.prepare) else None
         self.prepare_sum = 0.0  # s spent preparing, after the commands
         self.linear_steps: Counter[GainPath] = Counter()
         self.steps = 0
