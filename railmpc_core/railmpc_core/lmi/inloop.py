@@ -87,9 +87,9 @@ class InLoopSolver:
         self.rp, self.rd, self.flat = np.empty(p.N), np.empty(p.m), np.empty(p.N)
         self.prev, self.info = np.ones(2), np.empty(5)
         self.state = np.zeros(4, dtype=np.intp)  # ipm_step.track's; state[3]: the next iteration is prepared
-        # the preparation: the factors, and F(v) + f0 without the entries of f0 that hold the state
+        # the preparation: the factors, and F(v) without f0 (which holds the state)
         self.factors = Factors.empty(p.N, p.m)
-        self.flat_base = np.empty(p.N)
+        self.fv, self.adj = np.empty(p.N), np.empty(p.m)
         o, size = int(p.layout[0, 0]), int(p.layout[0, 1])  # (17h): xi in row 0 and column 0 from entry 2 on
         n = self.form.n
         self.xpos = np.concatenate([o + 2 + np.arange(n), o + (2 + np.arange(n)) * size]).astype(np.intp)
@@ -119,8 +119,7 @@ class InLoopSolver:
             data = problem.step_data
             ok = run_prepare(data, self.s, self.z, self.factors) == STEP_OK
             if ok:
-                prepare_residuals(self.v, self.z, problem.f0, data.q, data.fd, data.fdt, self.xpos, self.flat_base,
-                                  self.rd)
+                prepare_residuals(self.v, self.z, data.q, data.fd, data.fdt, self.fv, self.rd, self.adj)
             self.state[3] = int(ok)
         return bool(self.state[3] == 1)
 
@@ -136,7 +135,7 @@ class InLoopSolver:
             self.state[3] = 0
         self.state[:3] = (0, -1, -1)  # (the first iteration of a sample does not read prev)
         if self.state[3] == 1:  # prepared: rp and F(v) + f0 at x from their state-independent parts
-            residuals_at_state(self.flat_base, self.s, self.xpos, at_x, self.flat, self.rp)
+            residuals_at_state(self.fv, problem.f0, self.s, self.flat, self.rp)
             self.state[1] = 1
         self.best[3] = 0.0
         limit = backend.time_limit_s

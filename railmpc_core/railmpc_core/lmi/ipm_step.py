@@ -333,40 +333,26 @@ def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float,
 def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vector, q: Vector,
                fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], flat: Vector,
                adj: Vector) -> None:  # pragma: no cover - compiled
-    """rp = F(v) - S, rd = q - <F, Z>; flat <- F(v) (adj: a work buffer)."""
-    csr_matvec(fdt[0], fdt[1], fdt[2], v, flat)
-    flat += f0
-    rp[:] = flat - s
+    """rp = F(v) - S, rd = q - <F, Z>; flat <- F(v) (adj: a work buffer): the two parts below."""
+    prepare_residuals(v, z, q, fd, fdt, flat, rd, adj)
+    residuals_at_state(flat, f0, s, flat, rp)
+
+
+@_jit
+def prepare_residuals(v: Vector, z: Vector, q: Vector, fd: tuple[Vector, Index, Index],
+                      fdt: tuple[Vector, Index, Index], fv: Vector, rd: Vector,
+                      adj: Vector) -> None:  # pragma: no cover - compiled
+    """The state-independent part of the residuals at (v, Z): fv = sum v_i F_i (F(v) without f0, which holds the
+    state) and rd = q - <F, Z> (exact; adj: a work buffer)."""
+    csr_matvec(fdt[0], fdt[1], fdt[2], v, fv)
     csr_matvec(fd[0], fd[1], fd[2], z, adj)
     rd[:] = q - adj
 
 
 @_jit
-def prepare_residuals(v: Vector, z: Vector, f0: Vector, q: Vector, fd: tuple[Vector, Index, Index],
-                      fdt: tuple[Vector, Index, Index], xpos: Index, flat_base: Vector,
-                      rd: Vector) -> None:  # pragma: no cover - compiled
-    """The state-independent part of _residuals at (v, Z): flat_base = F(v) + f0 but for the entries xpos (where
-    f0 holds the state), rd = q - <F, Z> (exact)."""
-    csr_matvec(fdt[0], fdt[1], fdt[2], v, flat_base)
-    keep = np.ones(f0.shape[0], dtype=np.bool_)
-    for i in range(xpos.shape[0]):
-        keep[xpos[i]] = False
-    for i in range(f0.shape[0]):
-        if keep[i]:
-            flat_base[i] += f0[i]
-    adj = np.empty(v.shape[0])
-    csr_matvec(fd[0], fd[1], fd[2], z, adj)
-    rd[:] = q - adj
-
-
-@_jit
-def residuals_at_state(flat_base: Vector, s: Vector, xpos: Index, values: Vector, flat: Vector,
-                       rp: Vector) -> None:  # pragma: no cover - compiled
-    """_residuals' flat and rp for f0[xpos] = values, from prepare_residuals' output (the same arithmetic)."""
-    flat[:] = flat_base
-    for i in range(xpos.shape[0]):
-        j = xpos[i]
-        flat[j] = flat_base[j] + values[i]
+def residuals_at_state(fv: Vector, f0: Vector, s: Vector, flat: Vector, rp: Vector) -> None:  # pragma: no cover
+    """The rest at the state whose f0 is given: flat = F(v) = fv + f0, rp = flat - S (flat may be fv itself)."""
+    flat[:] = fv + f0
     rp[:] = flat - s
 
 
