@@ -41,10 +41,10 @@ from railmpc_core.lmi.ipm_step import (
     TRACK_BUDGET,
     TRACK_FAILED,
     Factors,
+    at_state,
     prepare_residuals,
-    residuals_at_state,
     run_prepare,
-    run_track,
+    track,
 )
 from railmpc_core.lmi.kernels import physical_gain
 
@@ -94,6 +94,12 @@ class InLoopSolver:
         n = self.form.n
         self.xpos = np.concatenate([o + 2 + np.arange(n), o + (2 + np.arange(n)) * size]).astype(np.intp)
         self.best, self.vbest = np.zeros(5), np.empty(p.m)
+        self.xi = np.empty(n)
+        sc = self.form.scaling
+        self._c, self._kq = sc.c, self.form.model.dt * sc.kappa
+        d, f = p.step_data, self.factors  # track's arguments that stay the same from call to call
+        self._constant = (f.cs, f.cz, f.w, f.mat, f.lo, d.q, d.ntot, d.boff, d.bn, d.fd, d.fdt, d.r, d.c, d.cmat,
+                          d.coff, d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols, d.dense, d.fdense)
         self.warm = False
         self.step(np.full(self.form.n, 1e-3))  # compiles (or loads) the loop now, not inside a sample
         self.prepare()
@@ -125,44 +131,43 @@ class InLoopSolver:
 
     def step(self, x: Vector) -> InLoopGain | None:
         """The in-loop gain at x, or None when no iterate is certified at x (or a step failed)."""
-        form, problem, backend = self.form, self.backend.problem, self.backend
-        xi = form.xi(x)
-        at_x = np.concatenate([xi, xi])
-        problem.set_f0_entries(self.xpos, at_x)  # only (17h) depends on x: f0_blocks_for(x), entry by entry
+        form, problem, backend, state = self.form, self.backend.problem, self.backend, self.state
         if not self.warm:
             start = backend.start()
             self.v[:], self.s[:], self.z[:] = start.v, start.S, start.Z
-            self.state[3] = 0
-        self.state[:3] = (0, -1, -1)  # (the first iteration of a sample does not read prev)
-        if self.state[3] == 1:  # prepared: rp and F(v) + f0 at x from their state-independent parts
-            residuals_at_state(self.fv, problem.f0, self.s, self.flat, self.rp)
-            self.state[1] = 1
+            state[3] = 0
+        prepared = bool(state[3] == 1)
+        # only (17h) depends on x (f0_blocks_for(x), entry by entry); prepared: rp and F(v) + f0 at x at once
+        problem.f0_norm = at_state(np.asarray(x, dtype=np.float64), form.xi_scale, self.xpos, problem.f0, prepared,
+                                   self.fv, self.s, self.flat, self.rp, self.xi)
+        state[0], state[1], state[2] = 0, 1 if prepared else -1, -1  # (the first iteration does not read prev)
         self.best[3] = 0.0
         limit = backend.time_limit_s
         t_end = math.inf if limit is None else time.perf_counter() + limit
         while True:
-            budget = self.budget if limit is None else min(self.budget, int(self.state[0]) + 1)
-            status = run_track(problem.step_data, self.v, self.s, self.z, self.rp, self.rd, self.flat, self.prev,
-                               self.info, self.state, self.best, self.vbest, budget, backend.tol, STEP_FRACTION,
-                               self.gap, problem.f0, problem.f0_norm, problem.q_norm, problem.layout, form.n, form.om,
-                               xi, ITERATE_TOL, self.factors)
+            budget = self.budget if limit is None else min(self.budget, int(state[0]) + 1)
+            status = track(self.v, self.s, self.z, self.rp, self.rd, self.flat, self.prev, self.info, state,
+                           self.best, self.vbest, budget, backend.tol, STEP_FRACTION, self.gap, problem.f0,
+                           problem.f0_norm, problem.q_norm, problem.layout, form.n, form.om, self.xi, ITERATE_TOL,
+                           *self._constant)
             if budget == self.budget or status != TRACK_BUDGET or time.perf_counter() > t_end:
                 break
-        self.warm = status != TRACK_FAILED and math.isfinite(float(self.v @ self.v))
+        self.warm = status != TRACK_FAILED
         if not self.warm:
-            self.state[3] = 0
+            state[3] = 0
         if self.best[3] == 0.0:  # an iterate certified before a failed step is still certified at x
             return None
-        t, ah, gap, t_max = (float(b) for b in self.best[[0, 1, 2, 4]])
-        q, f, ok = self._gain(self.vbest)
+        t, ah, gap, _, t_max = self.best.tolist()
+        q, f, ok = self._gain(self.vbest, t)
         if not ok:
             return None
-        ca = form.scaling.c * ah
-        return InLoopGain(f, ca * t, t * q, gap, int(self.state[0]), ca * t_max)
+        ca = self._c * ah
+        return InLoopGain(f, ca * t, q, gap, int(state[0]), ca * t_max)
 
-    def _gain(self, v: Vector) -> tuple[Matrix, Matrix, bool]:
-        """(Q, F, ok) in SI of the scaled iterate v (kernels.physical_gain: LmiFormulation.physical compiled)."""
+    def _gain(self, v: Vector, t: float = 1.0) -> tuple[Matrix, Matrix, bool]:
+        """(t Q, F, ok) in SI of the scaled iterate v (kernels.physical_gain: LmiFormulation.physical compiled;
+        F does not change with the scaling t)."""
         form = self.form
         sc = form.scaling
-        q, f, ok = physical_gain(v, form.qfull, form.nu, sc.sx, sc.su, form.model.dt * sc.kappa)
+        q, f, ok = physical_gain(v, form.qfull, form.nu, sc.sx, sc.su, self._kq * t)
         return q, f, bool(ok)

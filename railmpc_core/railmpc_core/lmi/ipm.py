@@ -292,11 +292,6 @@ class LmiProblem:
         out: Vector = self.f0 + self.fdt_csr @ v
         return out
 
-    def set_f0_entries(self, pos: NDArray[np.intp], values: Vector) -> None:
-        """f0[pos] = values (flat positions), the norm kept current: a cheaper set_f0 for a few entries."""
-        self.f0[pos] = values
-        self.f0_norm = 1.0 + float(np.linalg.norm(self.f0))
-
     def set_f0(self, index: int, f0: Matrix) -> None:
         gi, pos = self.where[index]
         g = self.groups[gi]

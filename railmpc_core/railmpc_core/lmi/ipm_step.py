@@ -357,6 +357,22 @@ def residuals_at_state(fv: Vector, f0: Vector, s: Vector, flat: Vector, rp: Vect
 
 
 @_jit
+def at_state(x: Vector, xi_scale: Vector, xpos: Index, f0: Vector, prepared: bool, fv: Vector, s: Vector,
+             flat: Vector, rp: Vector, xi: Vector) -> float:  # pragma: no cover - compiled
+    """Begin a sample at the state x (SI): xi = x * xi_scale (the scaled state of (17h)) into xi and into f0 at
+    xpos (row 0 and column 0 of (17h), the only entries of F0 that depend on the state); when the iterate is
+    prepared, the residuals from their state-independent part fv (residuals_at_state). Returns 1 + |f0|."""
+    n = x.shape[0]
+    for i in range(n):
+        xi[i] = x[i] * xi_scale[i]
+        f0[xpos[i]] = xi[i]
+        f0[xpos[n + i]] = xi[i]
+    if prepared:
+        residuals_at_state(fv, f0, s, flat, rp)
+    return 1.0 + math.sqrt(float(np.dot(f0, f0)))
+
+
+@_jit
 def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector, prev: Vector, info: Vector,
           state: Index,
           best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float, f0: Vector,
@@ -437,18 +453,6 @@ def run_step(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Ve
     return int(ipm_step(v, s, z, rp, rd, mu, fraction, first, prev, info, d.q, d.ntot, d.boff, d.bn, d.fd,
                         d.fdt, d.r, d.c, d.cmat, d.coff, d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols,
                         d.dense, d.fdense))
-
-
-def run_track(data: StepData, v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector, prev: Vector,
-              info: Vector, state: Index, best: Vector, vbest: Vector, budget: int, tol: float, fraction: float,
-              gap_tol: float, f0: Vector, f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector,
-              cert_tol: float, factors: Factors) -> int:
-    """track with the problem's StepData and the factor buffers `factors`."""
-    d, f = data, factors
-    return int(track(v, s, z, rp, rd, flat, prev, info, state, best, vbest, budget, tol, fraction, gap_tol, f0, f0n, qn,
-                     layout, nx, om, xi, cert_tol, f.cs, f.cz, f.w, f.mat, f.lo, d.q, d.ntot, d.boff, d.bn, d.fd,
-                     d.fdt, d.r, d.c, d.cmat, d.coff, d.bterms, d.pbase, d.n_pairs, d.gather, d.rows, d.cols, d.dense,
-                     d.fdense))
 
 
 @dataclass

@@ -23,6 +23,19 @@ def test_the_smallest_eigenvalue_below_a_bound_is_numpys_or_the_bound(n: int) ->
         assert kernels._smallest_eig_below(diag, off, ref - 0.5, 1e-10) == ref - 0.5  # none below: the bound
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 12, 28])
+def test_the_tridiagonal_form_has_the_eigenvalues_of_the_matrix(n: int) -> None:
+    """Reference: numpy's eigvalsh of the symmetric matrix."""
+    rng = np.random.default_rng(10 + n)
+    for _ in range(10):
+        a = rng.standard_normal((n, n))
+        sym = a + a.T
+        diag, off = np.empty(n), np.empty(max(n - 1, 1))
+        kernels._tridiagonal(sym.copy(), diag, off)
+        got = np.linalg.eigvalsh(_tridiagonal_matrix(diag, off))
+        np.testing.assert_allclose(got, np.linalg.eigvalsh(sym), rtol=1e-12, atol=1e-12 * n)
+
+
 def test_csr_matvec_equals_scipy() -> None:
     rng = np.random.default_rng(2)
     dense = rng.standard_normal((30, 50)) * (rng.random((30, 50)) < 0.1)
