@@ -75,7 +75,8 @@ def _lower_inverse(lo: Matrix, out: Matrix) -> None:  # pragma: no cover - compi
 
 @_jit
 def _tridiagonal(a: Matrix, diag: Vector, off: Vector) -> None:  # pragma: no cover - compiled
-    """Householder reduction of symmetric a (overwritten) to tridiagonal form: diag (n,), off (n-1,)."""
+    """Householder reduction of symmetric a to tridiagonal form: diag (n,), off (n-1,). Reads and updates the
+    lower triangle of a only (overwritten; about half the flops of updating the whole matrix)."""
     n = a.shape[0]
     v = np.empty(n)
     p = np.empty(n)
@@ -91,24 +92,28 @@ def _tridiagonal(a: Matrix, diag: Vector, off: Vector) -> None:  # pragma: no co
             alpha = -alpha
         off[k] = alpha
         r = math.sqrt(0.5 * alpha * alpha - 0.5 * a[k + 1, k] * alpha)
-        for i in range(k + 1):
-            v[i] = 0.0
         v[k + 1] = (a[k + 1, k] - alpha) / (2.0 * r)
         for i in range(k + 2, n):
             v[i] = a[i, k] / (2.0 * r)
-        # a <- H a H with H = I - 2 v v': p = a v, K = v'p, q = p - K v, a -= 2 (v q' + q v')
+        # a <- H a H with H = I - 2 v v': p = a v (from the lower triangle), K = v'p, q = p - K v,
+        # a -= 2 (v q' + q v') on the lower triangle
+        for i in range(k + 1, n):
+            p[i] = 0.0
+        for i in range(k + 1, n):
+            vi, t = v[i], a[i, i] * v[i]
+            for j in range(k + 1, i):
+                t += a[i, j] * v[j]
+                p[j] += a[i, j] * vi
+            p[i] += t
         kk = 0.0
         for i in range(k + 1, n):
-            t = 0.0
-            for j in range(k + 1, n):
-                t += a[i, j] * v[j]
-            p[i] = t
-            kk += v[i] * t
+            kk += v[i] * p[i]
         for i in range(k + 1, n):
             p[i] -= kk * v[i]
         for i in range(k + 1, n):
-            for j in range(k + 1, n):
-                a[i, j] -= 2.0 * (v[i] * p[j] + p[i] * v[j])
+            vi2, pi2 = 2.0 * v[i], 2.0 * p[i]
+            for j in range(k + 1, i + 1):
+                a[i, j] -= vi2 * p[j] + pi2 * v[j]
     for i in range(n):
         diag[i] = a[i, i]
     if n >= 2:

@@ -24,14 +24,15 @@ def test_the_smallest_eigenvalue_below_a_bound_is_numpys_or_the_bound(n: int) ->
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 12, 28])
-def test_the_tridiagonal_form_has_the_eigenvalues_of_the_matrix(n: int) -> None:
-    """Reference: numpy's eigvalsh of the symmetric matrix."""
+def test_the_tridiagonal_form_has_the_eigenvalues_of_the_lower_triangle(n: int) -> None:
+    """Reference: numpy's eigvalsh of the symmetric matrix; the upper triangle holds noise and is not read."""
     rng = np.random.default_rng(10 + n)
     for _ in range(10):
         a = rng.standard_normal((n, n))
-        sym = a + a.T
+        sym = np.tril(a) + np.tril(a, -1).T
+        noisy = np.tril(a) + np.triu(rng.standard_normal((n, n)), 1)
         diag, off = np.empty(n), np.empty(max(n - 1, 1))
-        kernels._tridiagonal(sym.copy(), diag, off)
+        kernels._tridiagonal(noisy, diag, off)
         got = np.linalg.eigvalsh(_tridiagonal_matrix(diag, off))
         np.testing.assert_allclose(got, np.linalg.eigvalsh(sym), rtol=1e-12, atol=1e-12 * n)
 
