@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.lmi.ipm_step import DRES_FACTOR, STEP_OK, StepData, run_step
 from railmpc_core.lmi.ipm_step import schur as step_schur
+from railmpc_core.lmi.kernels import SymCsr
 
 
 @dataclass
@@ -234,11 +235,24 @@ class LmiProblem:
             n_pairs += len(terms) ** 2
         gather, rows, cols = self._gather_map(st) if st is not None else (
             np.zeros((0, 0), dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
-        return StepData(q=self.q, ntot=self.ntot, boff=boff, bn=bn, fd=self.fd_csr.parts, fdt=self.fdt_csr.parts,
+        adjoint, operator = self._sym_csr(boff, bn)
+        return StepData(q=self.q, ntot=self.ntot, boff=boff, bn=bn, fd=adjoint, fdt=operator,
                         r=r, c=c, cmat=np.concatenate(cmats) if cmats else np.zeros(0),
                         coff=np.array(coff, dtype=np.intp), bterms=np.array(bterms, dtype=np.intp),
                         pbase=np.array(pbase, dtype=np.intp), n_pairs=n_pairs, gather=gather, rows=rows, cols=cols,
                         dense=dense.astype(np.intp), fdense=np.ascontiguousarray(self.fd[dense]))
+
+    def _sym_csr(self, boff: NDArray[np.intp], bn: NDArray[np.intp]) -> tuple[SymCsr, SymCsr]:
+        """F restricted to the lower triangles of the blocks (kernels.SymCsr): the adjoint (m x Np) and the
+        operator (Np x m) with the flat positions of each packed entry (low) and of its mirror (up)."""
+        low, up = [], []
+        for o, n in zip(boff, bn, strict=True):
+            a, b = np.tril_indices(int(n))
+            low.append(o + a * n + b)
+            up.append(o + b * n + a)
+        lo, hi = np.concatenate(low).astype(np.intp), np.concatenate(up).astype(np.intp)
+        packed = self.fd[:, lo]
+        return (_Csr(packed).parts + (lo, hi), _Csr(np.ascontiguousarray(packed.T)).parts + (lo, hi))
 
     @staticmethod
     def _gather_map(st: MatrixStructure) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:

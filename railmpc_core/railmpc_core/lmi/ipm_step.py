@@ -34,13 +34,15 @@ from numpy.typing import NDArray
 
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.lmi.kernels import (
+    SymCsr,
     _cholesky,
     _lower_inverse,
     _smallest_eig_below,
     _solve_lower,
     _tridiagonal,
-    csr_matvec,
     scaled_certificate,
+    sym_adjoint,
+    sym_operator,
 )
 
 _jit = numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
@@ -55,8 +57,9 @@ DRES_FACTOR = 10.0  # dual residual tolerance relative to tol (primal feasibilit
 class StepData:
     """A problem's constant data for `ipm_step` (built by railmpc_core.lmi.ipm.LmiProblem).
 
-    Blocks b at [boff[b], boff[b] + bn[b]^2) of the flat buffers (row-major). fd: F as CSR (m x N, the adjoint
-    <F_i, .>), fdt: its transpose (the operator v -> sum v_i F_i). Matrix variable X (r x c): block b depends
+    Blocks b at [boff[b], boff[b] + bn[b]^2) of the flat buffers (row-major). fd: F stored once per symmetric
+    pair of entries (kernels.SymCsr, m x Np: the adjoint <F_i, .>), fdt: its transpose (the operator
+    v -> sum v_i F_i). Matrix variable X (r x c): block b depends
     on it through C_b = cmat[coff[b]:...] (bn[b] x bterms[b] (r + c), columns [U_1 V_1 U_2 V_2 ...]), its term
     pairs are rows pbase[b] + s T + u of the pair buffers, and the Schur entries gather from the raw products
     by (gather, rows, cols). dense: the other variables, fdense their rows of F (nd x N)."""
@@ -65,8 +68,8 @@ class StepData:
     ntot: float
     boff: Index
     bn: Index
-    fd: tuple[Vector, Index, Index]
-    fdt: tuple[Vector, Index, Index]
+    fd: SymCsr
+    fdt: SymCsr
     r: int
     c: int
     cmat: Vector
@@ -122,7 +125,7 @@ def _any_nonzero(x: Vector, o: int, n: int) -> bool:  # pragma: no cover - compi
 
 
 @_jit
-def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], r: int, c: int,
+def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: SymCsr, r: int, c: int,
            cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index,
            cols: Index, dense: Index, fdense: Matrix, m: int) -> Matrix:  # pragma: no cover - compiled
     """M_ij = <F_i, W F_j Z>, symmetric (module docstring of railmpc_core.lmi.ipm for the Kronecker formula)."""
@@ -180,7 +183,7 @@ def _schur(w: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index
                 _block(g, o, n)[:, :] = _block(w, o, n) @ _block(fj, o, n) @ _block(z, o, n)
             else:  # a block the variable does not enter (ah: the constraint blocks)
                 g[o:o + n * n] = 0.0
-        csr_matvec(fd[0], fd[1], fd[2], g, col)
+        sym_adjoint(fd, g, col)
         jd = dense[jj]
         out[:, jd] = col
         out[jd, :] = col
@@ -248,7 +251,7 @@ def _sym_part(e: Vector, boff: Index, bn: Index, out: Vector, scale: float) -> N
 
 
 @_jit
-def prepare(s: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], r: int, c: int,
+def prepare(s: Vector, z: Vector, boff: Index, bn: Index, fd: SymCsr, r: int, c: int,
             cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index,
             cols: Index, dense: Index, fdense: Matrix, cs: Vector, cz: Vector, w: Vector, mat: Matrix,
             lo: Matrix) -> int:  # pragma: no cover - compiled
@@ -265,7 +268,7 @@ def prepare(s: Vector, z: Vector, boff: Index, bn: Index, fd: tuple[Vector, Inde
 @_jit
 def direction_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float, fraction: float,
                    first: bool, prev: Vector, info: Vector, q: Vector, ntot: float, boff: Index, bn: Index,
-                   fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], cs: Vector, cz: Vector,
+                   fd: SymCsr, fdt: SymCsr, cs: Vector, cz: Vector,
                    w: Vector, mat: Matrix, lo: Matrix) -> int:  # pragma: no cover - compiled
     """Steps 3-5 of the module docstring in place, from the factors `prepare` left for this (S, Z). prev: the
     last step lengths (a_p, a_d), used for the predictor's mu_aff unless `first`; info <- (a_p, a_d, predictor
@@ -275,9 +278,9 @@ def direction_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: 
     ds, dz = np.empty(nbuf), np.empty(nbuf)
     # predictor: Rc = -ZS, Rc W = -Z: M dv = -q - <F, Z rp W>
     _triple(z, rp, w, boff, bn, tmp)
-    csr_matvec(fd[0], fd[1], fd[2], tmp, zrw)
+    sym_adjoint(fd, tmp, zrw)
     dv = _solve_refined(lo, mat, -q - zrw)
-    csr_matvec(fdt[0], fdt[1], fdt[2], dv, ds)
+    sym_operator(fdt, dv, ds)
     ds += rp
     _triple(z, ds, w, boff, bn, tmp)
     dz[:] = -z
@@ -292,9 +295,9 @@ def direction_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: 
     e = np.empty(nbuf)
     _triple(dz, ds, w, boff, bn, e)
     smw = sigma * mu * w - z
-    csr_matvec(fd[0], fd[1], fd[2], smw - e, adj)
+    sym_adjoint(fd, smw - e, adj)
     dv = _solve_refined(lo, mat, adj - rd - zrw)
-    csr_matvec(fdt[0], fdt[1], fdt[2], dv, ds)
+    sym_operator(fdt, dv, ds)
     ds += rp
     _triple(z, ds, w, boff, bn, tmp)
     e += tmp
@@ -306,7 +309,7 @@ def direction_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: 
     s += ap * ds
     z += ad * dz
     rp *= 1.0 - ap  # exact: dS = rp + A(dv) is formed explicitly
-    csr_matvec(fd[0], fd[1], fd[2], z, adj)
+    sym_adjoint(fd, z, adj)
     rd[:] = q - adj  # A*(dZ) = rd holds only as well as M dv = b is solved
     return STEP_OK if math.isfinite(float(np.dot(v, v))) else STEP_NOT_FINITE
 
@@ -314,7 +317,7 @@ def direction_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: 
 @_jit
 def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float, fraction: float, first: bool,
              prev: Vector, info: Vector, q: Vector, ntot: float, boff: Index, bn: Index,
-             fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], r: int, c: int, cmat: Vector,
+             fd: SymCsr, fdt: SymCsr, r: int, c: int, cmat: Vector,
              coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index, rows: Index, cols: Index,
              dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
     """One predictor-corrector iteration in place (module docstring): `prepare`, then `direction_step`."""
@@ -331,7 +334,7 @@ def ipm_step(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, mu: float,
 
 @_jit
 def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vector, q: Vector,
-               fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index], flat: Vector,
+               fd: SymCsr, fdt: SymCsr, flat: Vector,
                adj: Vector) -> None:  # pragma: no cover - compiled
     """rp = F(v) - S, rd = q - <F, Z>; flat <- F(v) (adj: a work buffer): the two parts below."""
     prepare_residuals(v, z, q, fd, fdt, flat, rd, adj)
@@ -339,13 +342,13 @@ def _residuals(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, f0: Vect
 
 
 @_jit
-def prepare_residuals(v: Vector, z: Vector, q: Vector, fd: tuple[Vector, Index, Index],
-                      fdt: tuple[Vector, Index, Index], fv: Vector, rd: Vector,
+def prepare_residuals(v: Vector, z: Vector, q: Vector, fd: SymCsr,
+                      fdt: SymCsr, fv: Vector, rd: Vector,
                       adj: Vector) -> None:  # pragma: no cover - compiled
     """The state-independent part of the residuals at (v, Z): fv = sum v_i F_i (F(v) without f0, which holds the
     state) and rd = q - <F, Z> (exact; adj: a work buffer)."""
-    csr_matvec(fdt[0], fdt[1], fdt[2], v, fv)
-    csr_matvec(fd[0], fd[1], fd[2], z, adj)
+    sym_operator(fdt, v, fv)
+    sym_adjoint(fd, z, adj)
     rd[:] = q - adj
 
 
@@ -378,7 +381,7 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector,
           best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float, f0: Vector,
           f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector, cert_tol: float, cs: Vector,
           cz: Vector, w: Vector, mat: Matrix, lo: Matrix, q: Vector,
-          ntot: float, boff: Index, bn: Index, fd: tuple[Vector, Index, Index], fdt: tuple[Vector, Index, Index],
+          ntot: float, boff: Index, bn: Index, fd: SymCsr, fdt: SymCsr,
           r: int, c: int, cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index,
           rows: Index, cols: Index, dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
     """IPM iterations (ipm_step) until iteration `budget`, certifying every iterate at the state by scaling
@@ -406,7 +409,7 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector,
         if state[0] > state[2]:
             state[2] = state[0]
             if flat_at != state[0]:
-                csr_matvec(fdt[0], fdt[1], fdt[2], v, flat)
+                sym_operator(fdt, v, flat)
                 flat += f0
                 flat_at = state[0]
             t, t_max = scaled_certificate(flat, layout, nx, om, xi, cert_tol)

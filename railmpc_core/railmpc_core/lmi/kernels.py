@@ -6,7 +6,8 @@
 - `_tridiagonal`, `_smallest_eig_below`: the smallest eigenvalue of a symmetric block by Householder
   tridiagonalisation and Sturm bisection (only the smallest is needed: a quarter of LAPACK's eigvalsh here),
   or just the verdict that none is below a bound (one Sturm count);
-- `csr_matvec`: y = A x for a CSR matrix;
+- `csr_matvec`: y = A x for a CSR matrix; `sym_adjoint`, `sym_operator`: <F_i, G> and sum v_i F_i from F stored
+  once per symmetric pair of entries;
 - `physical_gain`: (Q, F) in SI of a scaled iterate, for the in-loop gain;
 - `scaled_certificate`: the check of railmpc_core.lmi.certified.certify_iterate (and of every in-loop
   iterate, railmpc_core.lmi.ipm_step.track).
@@ -167,6 +168,40 @@ def csr_matvec(data: Vector, indices: np.ndarray, indptr: np.ndarray, x: Vector,
         for j in range(indptr[i], indptr[i + 1]):
             s += data[j] * x[indices[j]]
         out[i] = s
+
+
+# F restricted to the lower triangles of the blocks (a symmetric operator stored once per pair of entries): CSR
+# (data, indices, indptr) with the flat positions low[k] of packed entry k and up[k] of its mirror (= low[k] on
+# the diagonal). SymCsr.adjoint is m x Np, SymCsr.operator its transpose (railmpc_core.lmi.ipm.LmiProblem).
+SymCsr = tuple[Vector, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+@_jit
+def sym_adjoint(f: SymCsr, g: Vector, out: Vector) -> None:  # pragma: no cover - compiled
+    """out_i = <F_i, G> for the blocks G of the flat buffer g (any G; F_i symmetric): sum over the packed entries
+    k of F_i[low_k] (G[low_k] + G[up_k]), G[low_k] once on the diagonal."""
+    data, indices, indptr, low, up = f
+    work = np.empty(low.shape[0])
+    for k in range(low.shape[0]):
+        a, b = low[k], up[k]
+        work[k] = g[a] + g[b] if a != b else g[a]
+    for i in range(out.shape[0]):
+        s = 0.0
+        for j in range(indptr[i], indptr[i + 1]):
+            s += data[j] * work[indices[j]]
+        out[i] = s
+
+
+@_jit
+def sym_operator(f: SymCsr, v: Vector, out: Vector) -> None:  # pragma: no cover - compiled
+    """out = sum_i v_i F_i as the flat buffer (each packed entry written to its position and its mirror's)."""
+    data, indices, indptr, low, up = f
+    for k in range(low.shape[0]):
+        s = 0.0
+        for j in range(indptr[k], indptr[k + 1]):
+            s += data[j] * v[indices[j]]
+        out[low[k]] = s
+        out[up[k]] = s
 
 
 @_jit

@@ -46,6 +46,25 @@ def test_csr_matvec_equals_scipy() -> None:
     np.testing.assert_allclose(out, dense @ x, rtol=1e-12, atol=1e-12)
 
 
+def test_the_symmetric_operator_and_adjoint_equal_the_dense_ones() -> None:
+    """Reference: the dense F of LmiProblem (m x N) times the flat buffers; blocks of two sizes, one padded."""
+    from railmpc_core.lmi.ipm import LmiBlock, LmiProblem
+
+    rng = np.random.default_rng(4)
+    m, blocks = 6, []
+    for n in (3, 5, 4):
+        f = rng.standard_normal((m, n, n)) * (rng.random((m, n, n)) < 0.5)
+        blocks.append(LmiBlock(np.eye(n), f + f.transpose(0, 2, 1)))
+    problem = LmiProblem(rng.standard_normal(m), blocks)
+    d = problem.step_data
+    g, v = rng.standard_normal(problem.N), rng.standard_normal(m)  # g: no symmetry
+    adj, op = np.empty(m), np.empty(problem.N)
+    kernels.sym_adjoint(d.fd, g, adj)
+    kernels.sym_operator(d.fdt, v, op)
+    np.testing.assert_allclose(adj, problem.fd @ g, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(op, problem.fd.T @ v, rtol=1e-12, atol=1e-12)
+
+
 def test_physical_gain_equals_the_formulations_numpy_conversion(unconstrained_solver) -> None:
     """Reference: LmiFormulation.physical (numpy's solve); Qh not positive definite is refused."""
     form = unconstrained_solver.formulation
