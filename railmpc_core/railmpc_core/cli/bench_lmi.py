@@ -19,6 +19,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -40,7 +41,8 @@ if TYPE_CHECKING:  # the solvers are imported where they run: `railmpc` starts w
 
 SCALES = (0.5, 1.0, 1.5, 2.0)
 TARGETS = {"certificate_p99_us": 50.0, "sdp_p50_ms": 10.0, "sdp_p99_ms": 25.0, "sdp_success": 1.0,
-           "baseline_ratio": 10.0, "in_loop_p50_ms": 0.3, "in_loop_p99_ms": 1.0, "in_loop_alpha2_rel_err": 1e-3}
+           "baseline_ratio": 10.0, "cold_certified_p50_ms": 3.0, "in_loop_p50_ms": 0.3,
+           "in_loop_p99_ms": 1.0, "in_loop_alpha2_rel_err": 1e-3}
 
 
 def bench_states(solver: LmiMpcSolver, w_variance: float, n: int, seed: int) -> list[np.ndarray]:
@@ -63,10 +65,12 @@ def summary(lat: list[float], ok: int, n: int, unit: str) -> dict[str, Any]:
             "n": n, "success": ok, "success_rate": ok / n if n else math.nan}
 
 
-def verified(solver: LmiMpcSolver, x0: np.ndarray, r: Any) -> bool:
+def verified(solver: LmiMpcSolver, x0: np.ndarray, r: Any, paths: tuple[str, ...] = ("sdp",)) -> bool:
+    """An SDP gain (on one of `paths`) whose (19)-(20) margins are >= -1e-6 and whose alpha^2 is not below the
+    unconstrained optimum x0'Xx0 + gamma^2 wbar^2."""
     from railmpc_core.lmi.solver import check_constraints
 
-    if r.path != "sdp" or r.Q is None or r.alpha2 is None:
+    if r.path not in paths or r.Q is None or r.alpha2 is None:
         return False
     margins = check_constraints(solver.model, solver.config, r.F, r.Q)
     floor = float(x0 @ solver.oracle.X @ x0) + solver.g2w2
@@ -120,6 +124,37 @@ def bench_sdp(solver: LmiMpcSolver,
            "p50_cpu_ms": pct(cpu, 50), "p99_cpu_ms": pct(cpu, 99),
            "success_rate_feasible": ok / feasible if feasible else math.nan}
     return out, lat, ref_alpha
+
+
+def bench_cold(model: Any, cfg: LmiConfig, w_variance: float, binding: list[np.ndarray],
+               ref_alpha: list[float | None]) -> dict[str, Any]:
+    """The solve at a state with no earlier iterate as the product runs it (LmiMpcSolver with tracking, reset
+    before each state): IPM iterations from the fixed start until an iterate scaled to x0 is feasible for
+    (17)-(20) there and within GAP = 1e-3 of the dual bound (path tracked), else the full SDP (path sdp). A
+    success when verified and alpha^2 is within 1e-3 of the full solve to tol 1e-6 (`sdp.ipm`, ref_alpha);
+    alpha2_rel_err_max against that."""
+    from railmpc_core.lmi.solver import LmiMpcSolver
+
+    solver = LmiMpcSolver(model, replace(cfg, use_tracking=True), w_variance=w_variance)
+    lat, cpu, iters, errs, ok = [], [], [], [], 0
+    paths: dict[str, int] = {}
+    for x, ref in zip(binding, ref_alpha, strict=True):
+        solver.reset()
+        t, tc = time.perf_counter(), time.thread_time()
+        r = solver.solve(x)
+        lat.append((time.perf_counter() - t) * 1e3)
+        cpu.append((time.thread_time() - tc) * 1e3)
+        iters.append(float(r.iterations))
+        paths[r.path.value] = paths.get(r.path.value, 0) + 1
+        if ref is None or r.alpha2 is None or not verified(solver, x, r, ("tracked", "sdp")):
+            continue
+        errs.append(abs(r.alpha2 / ref - 1))
+        ok += errs[-1] <= 1e-3
+    return {**summary(lat, ok, len(binding), "ms"), "p50_cpu_ms": pct(cpu, 50), "p99_cpu_ms": pct(cpu, 99),
+            "iterations_p50": pct(iters, 50), "iterations_max": max(iters, default=math.nan), "paths": paths,
+            "alpha2_rel_err_max": max(errs, default=math.nan),
+            "method": "ipm from the fixed start, stopped at the first iterate certified at x0 within 1e-3 of the "
+                      "dual bound (else the full SDP)"}
 
 
 def bench_reference(solver: LmiMpcSolver, w_variance: float, backend: str, states: list[np.ndarray],
@@ -252,6 +287,7 @@ def run_bench(args: argparse.Namespace) -> dict[str, Any]:
     default, lat, ref_alpha = bench_sdp(solver, binding)
     k = min(args.reference_states, len(binding))
     sdp = {DEFAULT_BACKEND: default,
+           DEFAULT_BACKEND + "_cold_certified": bench_cold(model, cfg, wvar, binding, ref_alpha),
            DEFAULT_BACKEND + "_first_k": summary(lat[:k], sum(a is not None for a in ref_alpha[:k]), k, "ms")}
     for name in args.backends:
         kk = min(k, args.scs_states) if name == "scs" else k

@@ -87,3 +87,7 @@ def test_bench_lmi_json_contract(capsys):
     assert 0 < data["binding_fraction"] < 1
     assert {"p50_us", "p99_us", "success_rate"} <= set(data["certificate"])
     assert data["sdp"]["ipm"]["success_rate"] == 1.0
+    # a solve with no earlier iterate, stopped at the 1e-3 dual gap: within 1e-3 of the full solve to 1e-6
+    cold = data["sdp"]["ipm_cold_certified"]
+    assert cold["n"] == data["sdp"]["ipm"]["n"] and cold["success"] == cold["n"]
+    assert cold["alpha2_rel_err_max"] <= 1e-3 and cold["iterations_p50"] < data["sdp"]["ipm"]["iterations_p50"]
