@@ -37,6 +37,9 @@ from railmpc_core.lmi.weights import PerformanceOutput
 from railmpc_core.vehicle import DiscreteModel
 
 START_MU = 0.01  # ipm: every solve starts from the x0 = 0 iterate at mu = START_MU mu_0 (IpmBackend._starts)
+# ipm: (19h)-(20h) are solved with their identity block shrunk by this (relative): a point optimal to the solver's
+# tolerance then meets the true (19)-(20) strictly, which the certificates check (IpmBackend)
+CONSTRAINT_BACKOFF = 1e-5
 
 
 @dataclass
@@ -56,7 +59,15 @@ class Backend(Protocol):
 
 
 class IpmBackend:
-    """The numpy interior-point solver (default)."""
+    """The interior-point solver of railmpc_core.lmi.ipm (default).
+
+    It solves (19h)-(20h) backed off: the identity block of each replaced by (1 - CONSTRAINT_BACKOFF) I. At the
+    optimum the constraints are active, so an iterate optimal to the tolerance violates them by about its primal
+    residual (~1e-7), and the in-loop certificate, which checks the true (19h)-(20h), refused such converged
+    iterates on 8 of 300 bench samples; backed off, every one is strictly inside the true constraints. The cost
+    in alpha^2 is of the order of the back-off (measured in docs/lmi.md). `backoff` is F0 of the true problem
+    minus F0 of the solved one as a flat buffer (nonzero on those identity blocks only), so -<F0 + backoff, Z>
+    is the dual bound of the true problem (the dual constraints <F_i, Z> = q_i do not involve F0)."""
 
     name = "ipm"
 
@@ -67,6 +78,13 @@ class IpmBackend:
         self.structure = form.matrix_structure()  # Qh, Yh as one matrix: Kronecker-structured Schur complement
         self.problem = LmiProblem(form.q, [LmiBlock(f0, fb) for f0, fb in zip(form.F0_blocks, form.F_blocks,
                                                                                  strict=True)], self.structure)
+        true_f0 = self.problem.f0.copy()
+        for b in range(2, len(form.F0_blocks)):  # the constraint blocks: [[I, B_j], [B_j', Qh]]
+            f0 = form.F0_blocks[b].copy()
+            k = f0.shape[0] - form.n
+            f0[:k, :k] *= 1.0 - CONSTRAINT_BACKOFF
+            self.problem.set_f0(b, f0)
+        self.backoff = true_f0 - self.problem.f0
         # phase 1 (feasibility test), built now rather than inside the first timed solve that needs it
         blocks = [LmiBlock(f0, np.concatenate([fb, np.eye(fb.shape[1])[None]], axis=0))
                   for f0, fb in zip(form.F0_blocks, form.F_blocks, strict=True)]

@@ -149,7 +149,7 @@ class InLoopSolver:
             status = track(self.v, self.s, self.z, self.rp, self.rd, self.flat, self.prev, self.info, state,
                            self.best, self.vbest, budget, backend.tol, STEP_FRACTION, self.gap, problem.f0,
                            problem.f0_norm, problem.q_norm, problem.layout, form.n, form.om, self.xi, ITERATE_TOL,
-                           *self._constant)
+                           backend.backoff, *self._constant)
             if budget == self.budget or status != TRACK_BUDGET or time.perf_counter() > t_end:
                 break
         self.warm = status != TRACK_FAILED

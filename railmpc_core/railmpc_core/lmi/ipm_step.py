@@ -379,14 +379,16 @@ def at_state(x: Vector, xi_scale: Vector, xpos: Index, f0: Vector, prepared: boo
 def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector, prev: Vector, info: Vector,
           state: Index,
           best: Vector, vbest: Vector, budget: int, tol: float, fraction: float, gap_tol: float, f0: Vector,
-          f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector, cert_tol: float, cs: Vector,
+          f0n: float, qn: float, layout: Index, nx: int, om: float, xi: Vector, cert_tol: float, bound_f0: Vector,
+          cs: Vector,
           cz: Vector, w: Vector, mat: Matrix, lo: Matrix, q: Vector,
           ntot: float, boff: Index, bn: Index, fd: SymCsr, fdt: SymCsr,
           r: int, c: int, cmat: Vector, coff: Index, bterms: Index, pbase: Index, n_pairs: int, gather: Index,
           rows: Index, cols: Index, dense: Index, fdense: Matrix) -> int:  # pragma: no cover - compiled
     """IPM iterations (ipm_step) until iteration `budget`, certifying every iterate at the state by scaling
     (kernels.scaled_certificate on F(v) = f0 + sum v_i F_i, xi the scaled state): stops when a certified
-    iterate is within gap_tol of the dual bound (t ah / dobj - 1 <= gap_tol, dobj = -<f0, Z>), when the
+    iterate is within gap_tol of the dual bound (t ah / bound - 1 <= gap_tol, bound = -<f0 + bound_f0, Z>: the
+    dual objective of the problem whose F0 is f0 + bound_f0, the one the certificate checks), when the
     iterate is optimal to tol (the residuals recomputed first), or when a step fails.
 
     state = (iterations so far, residuals exact (1: rp, rd and flat = F(v) + f0 at the current v), updated (0)
@@ -406,6 +408,7 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector,
         state[1], flat_at = 1, state[0]
     while True:
         dobj = -float(np.dot(f0, z))
+        bound = dobj - float(np.dot(bound_f0, z))
         if state[0] > state[2]:
             state[2] = state[0]
             if flat_at != state[0]:
@@ -416,7 +419,7 @@ def track(v: Vector, s: Vector, z: Vector, rp: Vector, rd: Vector, flat: Vector,
             if math.isfinite(t) and t > 0.0:
                 ah = flat[a17]
                 best[0], best[1], best[3], best[4] = t, ah, 1.0, t_max
-                best[2] = t * ah / dobj - 1.0 if dobj > 0.0 else math.inf
+                best[2] = t * ah / bound - 1.0 if bound > 0.0 else math.inf
                 vbest[:] = v
                 if best[2] <= gap_tol:
                     status = TRACK_ACCEPTED

@@ -62,7 +62,28 @@ def test_inloop_gains_are_feasible_at_the_state_and_within_the_gap_of_a_cold_sol
         bank = certify(solver.formulation, solver.inputs, solver.states, g.alpha2, g.Q, g.F)  # numpy, in SI
         assert bank is not None and g.cap == pytest.approx(bank.cap, rel=1e-6)
         assert g.alpha2 <= g.cap
-    assert certified >= 0.8 * len(binding_trajectory)
+    # every state: the ipm backend solves (19h)-(20h) backed off, so converged iterates meet the true ones
+    # strictly (without the back-off 37 of these 40 were certified: the rest converged just outside)
+    assert certified == len(binding_trajectory)
+
+
+def test_the_ipm_backend_backs_off_the_identity_blocks_of_the_constraints_only(solver):
+    """backoff = F0 of the true problem minus F0 of the solved one: CONSTRAINT_BACKOFF on the leading identity of
+    each (19h)/(20h) block, nothing on (17h) and (18h) (their F0 is the formulation's)."""
+    from railmpc_core.lmi.backends import CONSTRAINT_BACKOFF
+
+    backend, form = solver.backend(), solver.formulation
+    problem = backend.problem
+    expected = np.zeros(problem.N)
+    for b, block in enumerate(form.F0_blocks):
+        off, padded, size = problem.layout[b]
+        if b >= 2:
+            k = size - form.n
+            rows = np.arange(k)
+            expected[off + rows * padded + rows] = CONSTRAINT_BACKOFF * np.diag(block)[:k]
+    np.testing.assert_array_equal(np.flatnonzero(backend.backoff), np.flatnonzero(expected))
+    np.testing.assert_allclose(backend.backoff, expected, rtol=1e-9, atol=0.0)
+    assert np.count_nonzero(expected) == len(solver.inputs) + len(solver.states)
 
 
 def test_a_budget_below_one_iteration_is_refused_in_one_line(solver):
