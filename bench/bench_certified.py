@@ -1,8 +1,8 @@
 """The real-time LMI-MPC offline: which gain it applies when the constraints bind, and the ride it gives.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_certified.py [--duration 8] [--latency 10 ...]
-     [--fallback hinf zero] [--aged] [--max-gain-age N] [--solver-budget N] [--prediction-horizon H]
-     [--optimality-every N] [--json]
+     [--fallback hinf zero] [--aged] [--max-gain-age N] [--inloop-budget N] [--inloop-phase before|after]
+     [--solver-budget N] [--prediction-horizon H] [--optimality-every N] [--json]
 
 The controller is RealtimeMpcController with its SDPs solved inline and each result held back `latency`
 samples (DelayedLmiSolver: the solver process's timing made deterministic), on the random track (seed 1)
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 from railmpc_core.controllers.gain_path import GainPath
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MpcConfig
+from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, INLOOP_PHASES, MpcConfig
 from railmpc_core.controllers.mpc_realtime import FALLBACKS, RealtimeMpcController
 from railmpc_core.lmi.config import SUGGESTED_DEFL_MAX, SUGGESTED_U_MAX
 from railmpc_core.lmi.solver import LmiMpcSolver
@@ -39,7 +39,7 @@ SKIP_S = 2.0
 
 def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = False,
         max_gain_age: int = DEFAULT_MAX_GAIN_AGE, inloop_budget: int = 0, solver_budget: int = 0,
-        horizon: int = 0, optimality_every: int = 0) -> dict[str, Any]:
+        horizon: int = 0, optimality_every: int = 0, inloop_phase: str = "before") -> dict[str, Any]:
     """One run; aged: for comparison, where the certificate fails apply the newest SDP gain whether or not it is
     certified at x[k] (F_inf before the first), the force the controller computed is discarded."""
     p = load_params()
@@ -49,7 +49,8 @@ def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = Fa
             if optimality_every else None)
     ratios: list[float] = []
     ctrl = RealtimeMpcController(p, cfg, max_gain_age, fallback=fallback, latency=latency,
-                                 inloop_budget=inloop_budget, solver_budget=solver_budget, prediction_horizon=horizon)
+                                 inloop_budget=inloop_budget, solver_budget=solver_budget, prediction_horizon=horizon,
+                                 inloop_phase=inloop_phase)
     w = random_track(p, duration, seed).inputs()
     plant = Plant(model)
     ms, us = np.empty((len(w), 15)), np.empty((len(w), 2))
@@ -69,6 +70,7 @@ def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = Fa
             if best is not None and opt:
                 ratios.append(best[1] / opt)
         ms[k], us[k] = m, u
+        ctrl.prepare()  # after the command, as the control loop does
         plant.advance(u, w[k])
     ctrl.close()
     rms = rms_of_run("mpc", ms, us, int(round(SKIP_S / model.dt))).to_json()
@@ -76,6 +78,7 @@ def run(duration: float, latency: int, fallback: str, seed: int, aged: bool = Fa
     optimality = ({"samples": len(ratios), "p50": float(np.median(ratios)), "p99": float(np.percentile(ratios, 99)),
                    "max": max(ratios)} if ratios else None)
     return {"latency": latency, "max_gain_age": max_gain_age, "prediction_horizon": horizon,
+            "inloop_budget": inloop_budget, "inloop_phase": inloop_phase,
             "solver_budget": solver_budget, "alpha2_over_optimum": optimality,
             "fallback": "aged (uncertified)" if aged else fallback, "rms": rms, "paths": paths,
             "gain_age_max": ctrl.gain_age_max, "peak_force_kN": float(np.abs(us).max()) / 1e3,
@@ -92,6 +95,9 @@ def main() -> None:
     ap.add_argument("--max-gain-age", type=int, default=DEFAULT_MAX_GAIN_AGE, help="samples (default: %(default)s)")
     ap.add_argument("--inloop-budget", type=int, default=0,
                     help="IPM iterations per sample in the loop (RealtimeMpcController inloop_budget; 0: off)")
+    ap.add_argument("--inloop-phase", choices=INLOOP_PHASES, default="before",
+                    help="the in-loop iterations before the command, at x[k], or after it, applied from the next "
+                    "sample (RealtimeMpcController inloop_phase; default: %(default)s)")
     ap.add_argument("--solver-budget", type=int, default=0,
                     help="IPM iterations per state in the solver process (RealtimeMpcController solver_budget; "
                     "0: full solves)")
@@ -105,7 +111,7 @@ def main() -> None:
     age, budget = args.max_gain_age, args.inloop_budget
     rows = [run(args.duration, lat, fb, args.seed, max_gain_age=age, inloop_budget=budget,
                 solver_budget=args.solver_budget, horizon=args.prediction_horizon,
-                optimality_every=args.optimality_every)
+                optimality_every=args.optimality_every, inloop_phase=args.inloop_phase)
             for lat in args.latency for fb in args.fallback]
     rows += [run(args.duration, lat, "hinf", args.seed, True, age) for lat in args.latency if args.aged]
     if args.json:

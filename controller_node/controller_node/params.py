@@ -13,7 +13,12 @@ from typing import Any
 from railmpc_core.actuator import ActuatorParams, parse_actuator
 from railmpc_core.controllers.base import Controller
 from railmpc_core.controllers.factory import CONTROLLER_NAMES, STATE_SOURCES, ControllerOptions, make_controller
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON, MAX_SOLVER_PRIORITY
+from railmpc_core.controllers.mpc import (
+    DEFAULT_MAX_GAIN_AGE,
+    INLOOP_PHASES,
+    MAX_PREDICTION_HORIZON,
+    MAX_SOLVER_PRIORITY,
+)
 from railmpc_core.controllers.skyhook import DEFAULT_CORNER, DEFAULT_GAIN
 from railmpc_core.errors import ConfigError
 from railmpc_core.estimator import DELAY_MODELS
@@ -60,6 +65,14 @@ MPC_PARAMS = (
         True,
         0,
         50,
+    ),
+    ParamSpec(
+        "mpc_inloop_phase",
+        "before",
+        "realtime: the in-loop iterations before the command (their gain applied at x[k]) or after it (applied "
+        "from the next sample where certified there)",
+        read_only=True,
+        choices=INLOOP_PHASES,
     ),
     ParamSpec(
         "mpc_solver_budget",
@@ -170,5 +183,5 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     age = int(p["mpc_max_gain_age"]) if p["mode"] == "realtime" and aware is None else None
     options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p), p["state_source"], sensors,
                                 p["delay_model"], aware, age, int(p["mpc_inloop_budget"]), int(p["mpc_solver_budget"]),
-                                int(p["mpc_prediction_horizon"]), int(p["mpc_solver_priority"]))
+                                int(p["mpc_prediction_horizon"]), int(p["mpc_solver_priority"]), p["mpc_inloop_phase"])
     return make_controller(p["controller"], vehicle, options)

@@ -34,6 +34,7 @@ MpcConfig = LmiConfig  # one configuration dataclass for the solver and the cont
 DEFAULT_MAX_GAIN_AGE = 10_000  # samples: the real-time MPC drops SDP gains solved for older states (docs/lmi.md, 6)
 MAX_PREDICTION_HORIZON = 50  # samples: the farthest the real-time MPC predicts the state it hands its solver
 MAX_SOLVER_PRIORITY = 98  # SCHED_FIFO 1-99 for the real-time MPC's solver process, kept below the loop's own
+INLOOP_PHASES = ("before", "after")  # the real-time MPC's in-loop iterations: before the command, at x[k]; or after
 
 
 class MpcController:

@@ -3,10 +3,14 @@
 At every sample, u[k] = F x[k] with the first F of:
 
 1. CERTIFICATE: F_inf when the certificate holds at x[k] (the exact LMI optimum, microseconds);
-   with `inloop_budget` > 0, otherwise TRACKED: the in-loop solver's gain (railmpc_core.lmi.inloop: that
-   many IPM iterations at x[k] in the loop itself, certified at x[k]), when it is certified and guarantees
-   a smaller alpha^2 than the bank's best (off by default: an iteration takes ~0.45 ms here, docs/lmi.md;
-   `prepare()`, called after each command, does the state-independent part of the next sample's iteration);
+   with `inloop_budget` > 0 and `inloop_phase` "before", otherwise TRACKED: the in-loop solver's gain
+   (railmpc_core.lmi.inloop: that many IPM iterations at x[k] in the loop itself, certified at x[k]), when it
+   is certified and guarantees a smaller alpha^2 than the bank's best (off by default: one iteration takes
+   ~0.3 ms here before the command can leave, docs/lmi.md; `prepare()`, called after each command, does the
+   state-independent part of the next sample's iteration). With `inloop_phase` "after" the same iterations
+   run in `prepare()`, after the command of sample k, on x[k]; their certified gain joins the bank tagged k
+   and is applied from sample k + 1 where it passes the check there (path CERTIFIED, gain age 1), so the
+   command waits for no iteration;
 2. CERTIFIED: of the SDP gains received from the solver process (railmpc_core.lmi.background) and the rest
    gain, the one certified at x[k] -- feasible for (17)-(20) at x[k] with its own Q and alpha^2, scaled
    (railmpc_core.lmi.certified) -- with the smallest guaranteed cost alpha^2(x[k]) = x'Px + gamma^2 wbar^2;
@@ -38,11 +42,17 @@ import numpy as np
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.controllers.base import LinearController
 from railmpc_core.controllers.gain_path import GainPath
-from railmpc_core.controllers.mpc import DEFAULT_MAX_GAIN_AGE, MAX_PREDICTION_HORIZON, MAX_SOLVER_PRIORITY, MpcConfig
+from railmpc_core.controllers.mpc import (
+    DEFAULT_MAX_GAIN_AGE,
+    INLOOP_PHASES,
+    MAX_PREDICTION_HORIZON,
+    MAX_SOLVER_PRIORITY,
+    MpcConfig,
+)
 from railmpc_core.errors import ConfigError
 from railmpc_core.lmi.backends import IpmBackend
 from railmpc_core.lmi.background import BackgroundLmiSolver, DelayedLmiSolver
-from railmpc_core.lmi.certified import CertifiedGain, GainBank
+from railmpc_core.lmi.certified import CertifiedGain, GainBank, certified_gain
 from railmpc_core.lmi.inloop import InLoopSolver
 from railmpc_core.lmi.solver import LmiMpcSolver
 from railmpc_core.measurement import STATE
@@ -75,15 +85,19 @@ class RealtimeMpcController:
     solve (docs/lmi.md, "The same iteration in the solver process"). prediction_horizon: h samples (module
     docstring; 0: the child solves for x[k]). solver_priority: > 0, the child process runs SCHED_FIFO at this
     priority (below the loop's own, so that the loop preempts it; `solver_priority` then says what the OS
-    granted: -1 refused), 0 normal scheduling."""
+    granted: -1 refused), 0 normal scheduling. inloop_phase: when the `inloop_budget` iterations run (module
+    docstring): "before" the command (their gain applied at x[k]) or "after" it (applied from the next sample)."""
 
     name = "mpc"
 
     def __init__(self, p: VehicleParams, config: MpcConfig, max_gain_age: int = DEFAULT_MAX_GAIN_AGE,
                  source: str = "mpc", fallback: str = DEFAULT_FALLBACK, latency: int | None = None,
                  inloop_budget: int = 0, solver_budget: int = 0, prediction_horizon: int = 0,
-                 solver_priority: int = 0) -> None:
+                 solver_priority: int = 0, inloop_phase: str = "before") -> None:
         cfg = config.validated(source)
+        if inloop_phase not in INLOOP_PHASES:
+            raise ConfigError(f"{source}: inloop_phase = {inloop_phase!r} (expected one of: "
+                              f"{', '.join(INLOOP_PHASES)})")
         if fallback not in FALLBACKS:
             raise ConfigError(f"{source}: fallback = {fallback!r} (expected one of: {', '.join(FALLBACKS)})")
         if not (isinstance(prediction_horizon, int) and 0 <= prediction_horizon <= MAX_PREDICTION_HORIZON):
@@ -111,6 +125,8 @@ class RealtimeMpcController:
         backend = self.solver.backend() if self.solver.constrained else None
         if inloop_budget > 0 and isinstance(backend, IpmBackend):
             self.inloop = InLoopSolver(backend, inloop_budget, source=f"{source} inloop_budget")
+        self.inloop_after = inloop_phase == "after"
+        self._after: Vector | None = None  # the binding state of this sample, for the iterations after its command
         self.bank = GainBank(self.solver.g2w2, BANK_SIZE)
         if self.solver.rest_certified is not None:
             self.bank.add(self.solver.rest_certified)
@@ -125,6 +141,7 @@ class RealtimeMpcController:
 
     def _choose(self, x: Vector) -> tuple[Matrix, GainPath, int]:
         """(F, path, gain age) for state x of sample self.k."""
+        self._after = None
         if self.background is None or self.solver.certified_alpha2(x) is not None:
             return self.oracle, GainPath.CERTIFICATE, 0
         target = self.k + self.prediction_horizon  # the sample whose state the solver is handed
@@ -134,7 +151,9 @@ class RealtimeMpcController:
             self.bank.add(gain)
         self.bank.drop_older_than(self.k - self.max_gain_age)
         best = self.bank.best(x)
-        now = None if self.inloop is None else self.inloop.step(x)
+        if self.inloop is not None and self.inloop_after:
+            self._after = x.copy()
+        now = None if self.inloop is None or self.inloop_after else self.inloop.step(x)
         if now is not None and (best is None or now.alpha2 <= best[1]):
             return now.F, GainPath.TRACKED, 0
         if best is not None:
@@ -174,10 +193,18 @@ class RealtimeMpcController:
             self.solver_priority = self.background.priority_granted
 
     def prepare(self) -> None:
-        """After the command of this sample: the in-loop solver's preparation for the next one (its factors at
-        the current iterate: InLoopSolver.prepare); nothing without `inloop_budget`."""
-        if self.inloop is not None:
-            self.inloop.prepare()
+        """After the command of this sample: with `inloop_phase` "after" and a binding state, the in-loop
+        iterations on it (their certified gain into the bank, tagged with this sample); then the in-loop
+        solver's preparation for the next sample (its factors at the current iterate: InLoopSolver.prepare);
+        nothing without `inloop_budget`."""
+        if self.inloop is None:
+            return
+        if self._after is not None:
+            g = self.inloop.step(self._after)
+            self._after = None
+            if g is not None:  # certified at its state by the compiled check: P and cap from its point
+                self.bank.add(certified_gain(g.F, g.Q / g.alpha2, g.cap, self.k))
+        self.inloop.prepare()
 
     def solve_times_ms(self) -> list[float]:
         """The solver process's newest SDP solve times (ms), bounded."""

@@ -204,3 +204,36 @@ def test_the_in_loop_solver_prepares_the_next_sample_after_the_command(params):
     finally:
         ahead.close()
         inline.close()
+
+
+def test_in_loop_iterations_after_the_command_serve_the_next_sample_where_certified_there(params):
+    """inloop_phase = "after" along the binding dip: step() runs no iteration (no TRACKED path); prepare() runs
+    them on the sample's state, and their gain is applied at the next sample (gain age 1) only where the check
+    at that sample's state passes: its (17)-(20) point there, rescaled, keeps (19)-(20) (check_constraints)."""
+    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1000, max_gain_age=1, inloop_budget=1,
+                                 inloop_phase="after")  # the solver process's gains come too late to matter
+    track = cosine_feature_track(params, 0.1, depth=0.1, wavelength=5.0, start=0.02)
+    plant = Plant(discrete_model(params))
+    served = 0
+    try:
+        for w in track.inputs():
+            m = plant.measure()
+            u = ctrl.step(m)
+            assert ctrl.last_path != GainPath.TRACKED
+            if ctrl.last_path == GainPath.CERTIFIED:
+                assert ctrl.gain_age == 1
+                gain, a2 = ctrl.bank.best(m[:10])  # the gain applied: the bank's best at this state
+                np.testing.assert_allclose(u, gain.F @ m[:10])
+                q = a2 * np.linalg.inv(gain.P)
+                assert min(check_constraints(ctrl.solver.model, ctrl.solver.config, gain.F, q).values()) >= -1e-9
+                served += 1
+            ctrl.prepare()
+            plant.advance(u, w)
+        assert served > 0 and ctrl.gain_age_max == 1, ctrl.path_counts
+    finally:
+        ctrl.close()
+
+
+def test_an_unknown_inloop_phase_is_refused(params):
+    with pytest.raises(ConfigError, match=r"inloop_phase = 'during' \(expected one of: before, after\)"):
+        RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, inloop_budget=1, inloop_phase="during")
