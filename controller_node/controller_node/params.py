@@ -74,6 +74,8 @@ MPC_PARAMS = (
         read_only=True,
         choices=INLOOP_PHASES,
     ),
+    ParamSpec("mpc_solver_process", True, "realtime: the SDPs in a process of their own (false: none; the bank then "
+              "holds the rest gain and the in-loop gains of mpc_inloop_phase after)", read_only=True),
     ParamSpec(
         "mpc_solver_budget",
         0,
@@ -174,7 +176,7 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     state or on its estimate (not for the gain designed for the actuators: that one is linear)."""
     aware = design_actuator(p)
     solver_priority, loop_priority = int(p["mpc_solver_priority"]), int(p["realtime_priority"])
-    solver_process = p["mode"] == "realtime" and p["controller"] == "mpc"
+    solver_process = p["mode"] == "realtime" and p["controller"] == "mpc" and bool(p["mpc_solver_process"])
     if solver_process and solver_priority > 0 and solver_priority >= loop_priority:
         raise ConfigError(f"node '{NODE_NAME}': mpc_solver_priority = {solver_priority} must be below "
                           f"realtime_priority = {loop_priority}, or the solver process would preempt the loop")
@@ -183,5 +185,6 @@ def build_controller(vehicle: VehicleParams, p: dict[str, Any]) -> Controller:
     age = int(p["mpc_max_gain_age"]) if p["mode"] == "realtime" and aware is None else None
     options = ControllerOptions(p["skyhook_gain"], p["skyhook_corner_hz"], mpc_config(p), p["state_source"], sensors,
                                 p["delay_model"], aware, age, int(p["mpc_inloop_budget"]), int(p["mpc_solver_budget"]),
-                                int(p["mpc_prediction_horizon"]), int(p["mpc_solver_priority"]), p["mpc_inloop_phase"])
+                                int(p["mpc_prediction_horizon"]), int(p["mpc_solver_priority"]), p["mpc_inloop_phase"],
+                                bool(p["mpc_solver_process"]))
     return make_controller(p["controller"], vehicle, options)

@@ -78,6 +78,7 @@ controller:
     mpc_max_gain_age: 10000  # realtime: SDP gains solved for older states leave the certified bank (samples) [1, 100000]. read-only.
     mpc_inloop_budget: 0  # realtime: IPM iterations at x[k] inside the cycle, applied where certified (0: off) [0, 50]. read-only.
     mpc_inloop_phase: "before"  # realtime: the in-loop iterations before the command (their gain applied at x[k]) or after it (applied from the next sample where certified there). read-only.
+    mpc_solver_process: true  # realtime: the SDPs in a process of their own (false: none; the bank then holds the rest gain and the in-loop gains of mpc_inloop_phase after). read-only.
     mpc_solver_budget: 0  # realtime: IPM iterations per state in the solver process, from the last state's iterate (0: full solves) [0, 50]. read-only.
     mpc_solver_priority: 0  # realtime: SCHED_FIFO priority of the solver process, below realtime_priority (0: normal scheduling) [0, 98]. read-only.
     mpc_prediction_horizon: 0  # realtime: the solver process solves for the state predicted this many samples ahead (0: for x[k]) [0, 50]. read-only.

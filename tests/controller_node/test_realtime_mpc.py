@@ -61,3 +61,15 @@ def test_with_a_gain_age_of_one_no_applied_gain_is_older_than_a_sample(tmp_path:
     assert set(paths) <= {"certificate", "certified", "hinf"}, paths
     assert paths.get("certified", 0) + paths.get("hinf", 0) > 0, f"the constraints never bound: {paths}"
     assert c["solve_ms_p50"] > 0
+
+
+def test_in_loop_iterations_after_the_command_without_a_solver_process(tmp_path: Path) -> None:
+    """mpc_inloop_phase = after, mpc_solver_process = false: no SDP process (no solve times), the iteration runs
+    after each binding sample's command, and its gain serves the next sample where certified there: path
+    certified at gain age 1, never tracked (the command waits for no iteration)."""
+    _, c, paths = run_constrained(tmp_path, "--param", "controller:mpc_inloop_budget=1", "--param",
+                                  "controller:mpc_inloop_phase=after", "--param", "controller:mpc_solver_process=false",
+                                  "--param", "controller:mpc_max_gain_age=1")
+    assert set(paths) <= {"certificate", "certified", "hinf"}, paths
+    assert paths.get("certified", 0) > 0 and c["gain_age_max"] == 1, paths
+    assert "solve_ms_p50" not in c and c["prepare_time_mean_ms"] > 0

@@ -45,6 +45,7 @@ class ControllerOptions:
     realtime_prediction_horizon: int = 0  # real-time MPC: the solver process solves for x[k + this] predicted
     realtime_solver_priority: int = 0  # real-time MPC: SCHED_FIFO priority of the solver process (0: normal)
     realtime_inloop_phase: str = "before"  # real-time MPC: the in-loop iterations before the command or after it
+    realtime_solver_process: bool = True  # real-time MPC: SDPs in a process of their own (False: none)
 
 
 def make_controller(name: str, p: VehicleParams, options: ControllerOptions | None = None) -> Controller:
@@ -74,7 +75,8 @@ def make_controller(name: str, p: VehicleParams, options: ControllerOptions | No
                                      solver_budget=o.realtime_solver_budget,
                                      prediction_horizon=o.realtime_prediction_horizon,
                                      solver_priority=o.realtime_solver_priority,
-                                     inloop_phase=o.realtime_inloop_phase)
+                                     inloop_phase=o.realtime_inloop_phase,
+                                     solver_process=o.realtime_solver_process)
     if name == "mpc":  # imported here: the LMI machinery is not needed by the other controllers
         from railmpc_core.controllers.mpc import mpc_from_args
 

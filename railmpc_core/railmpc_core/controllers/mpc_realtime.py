@@ -86,14 +86,17 @@ class RealtimeMpcController:
     docstring; 0: the child solves for x[k]). solver_priority: > 0, the child process runs SCHED_FIFO at this
     priority (below the loop's own, so that the loop preempts it; `solver_priority` then says what the OS
     granted: -1 refused), 0 normal scheduling. inloop_phase: when the `inloop_budget` iterations run (module
-    docstring): "before" the command (their gain applied at x[k]) or "after" it (applied from the next sample)."""
+    docstring): "before" the command (their gain applied at x[k]) or "after" it (applied from the next sample).
+    solver_process: False starts no solver process (no `latency` stand-in either): the bank then holds the rest
+    gain and what the in-loop iterations put there ("after"); the process's full solves take a core of their
+    own, which the real-time nodes need on a two-core machine (docs/lmi.md, "Real-time use")."""
 
     name = "mpc"
 
     def __init__(self, p: VehicleParams, config: MpcConfig, max_gain_age: int = DEFAULT_MAX_GAIN_AGE,
                  source: str = "mpc", fallback: str = DEFAULT_FALLBACK, latency: int | None = None,
                  inloop_budget: int = 0, solver_budget: int = 0, prediction_horizon: int = 0,
-                 solver_priority: int = 0, inloop_phase: str = "before") -> None:
+                 solver_priority: int = 0, inloop_phase: str = "before", solver_process: bool = True) -> None:
         cfg = config.validated(source)
         if inloop_phase not in INLOOP_PHASES:
             raise ConfigError(f"{source}: inloop_phase = {inloop_phase!r} (expected one of: "
@@ -116,7 +119,7 @@ class RealtimeMpcController:
         self.fallback = GainPath(fallback)
         self.u_max = cfg.u_max
         self.background: GainSource | None = None
-        if self.solver.constrained:
+        if self.solver.constrained and solver_process:
             self.background = (BackgroundLmiSolver(model, cfg, w_variance, budget=solver_budget,
                                                    priority=solver_priority) if latency is None
                                else DelayedLmiSolver(model, cfg, w_variance, latency, budget=solver_budget))
@@ -142,13 +145,14 @@ class RealtimeMpcController:
     def _choose(self, x: Vector) -> tuple[Matrix, GainPath, int]:
         """(F, path, gain age) for state x of sample self.k."""
         self._after = None
-        if self.background is None or self.solver.certified_alpha2(x) is not None:
+        if not self.solver.constrained or self.solver.certified_alpha2(x) is not None:
             return self.oracle, GainPath.CERTIFICATE, 0
-        target = self.k + self.prediction_horizon  # the sample whose state the solver is handed
-        if not self.background.busy(target):  # (no prediction computed for an offer that would be dropped)
-            self.background.offer(target, self.predicted(x))
-        for gain in self.background.received():
-            self.bank.add(gain)
+        if self.background is not None:
+            target = self.k + self.prediction_horizon  # the sample whose state the solver is handed
+            if not self.background.busy(target):  # (no prediction computed for an offer that would be dropped)
+                self.background.offer(target, self.predicted(x))
+            for gain in self.background.received():
+                self.bank.add(gain)
         self.bank.drop_older_than(self.k - self.max_gain_age)
         best = self.bank.best(x)
         if self.inloop is not None and self.inloop_after:

@@ -210,8 +210,9 @@ def test_in_loop_iterations_after_the_command_serve_the_next_sample_where_certif
     """inloop_phase = "after" along the binding dip: step() runs no iteration (no TRACKED path); prepare() runs
     them on the sample's state, and their gain is applied at the next sample (gain age 1) only where the check
     at that sample's state passes: its (17)-(20) point there, rescaled, keeps (19)-(20) (check_constraints)."""
-    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1000, max_gain_age=1, inloop_budget=1,
-                                 inloop_phase="after")  # the solver process's gains come too late to matter
+    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), max_gain_age=1, inloop_budget=1,
+                                 inloop_phase="after", solver_process=False)
+    assert ctrl.background is None  # the in-loop iterations are the only source of SDP gains
     track = cosine_feature_track(params, 0.1, depth=0.1, wavelength=5.0, start=0.02)
     plant = Plant(discrete_model(params))
     served = 0
@@ -237,3 +238,15 @@ def test_in_loop_iterations_after_the_command_serve_the_next_sample_where_certif
 def test_an_unknown_inloop_phase_is_refused(params):
     with pytest.raises(ConfigError, match=r"inloop_phase = 'during' \(expected one of: before, after\)"):
         RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, inloop_budget=1, inloop_phase="during")
+
+
+def test_without_a_solver_process_or_in_loop_iterations_binding_samples_take_the_fallback(params):
+    """solver_process = False, no in-loop budget: nothing but the certificate, the rest gain and F_inf clipped."""
+    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), solver_process=False)
+    m = binding_state(params)
+    try:
+        u = ctrl.step(m)
+        assert ctrl.background is None and ctrl.last_path in (GainPath.HINF, GainPath.CERTIFIED), ctrl.last_path
+        assert np.all(np.abs(u) <= 60e3)
+    finally:
+        ctrl.close()
