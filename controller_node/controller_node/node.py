@@ -56,6 +56,7 @@ class ControllerNode(Node):
         super().__init__(NODE_NAME)
         p = self.p = declare(self, PARAMS, self.on_param)
         self.realtime = p["mode"] == "realtime"
+        self.solver_failure_logged = False
         # what the process asks of the OS: checked before anything starts (applied below)
         self.tuning = RealtimeTuning.for_node(p, NODE_NAME, self.realtime, self.get_logger())
         vehicle = load_params(p["vehicle_params"] or None)
@@ -172,8 +173,15 @@ class ControllerNode(Node):
             **self.rejections.as_values(),
         }
         alarm = self.loop.writer.alarm
-        level = "error" if status.fault or self.safety.latched or alarm else ("warn" if self.rejections.total else "ok")
-        message = status.message or alarm or ("estop latched" if self.safety.latched else self.loop.path)
+        solver_failed = bool(values.get("solver_failed"))
+        if solver_failed and not self.solver_failure_logged:
+            self.solver_failure_logged = True
+            self.get_logger().error("the LMI solver process died: the MPC goes on with the certificate, the gains "
+                                    "it holds, its in-loop iterations and the F_inf fallback")
+        warn = self.rejections.total or solver_failed
+        level = "error" if status.fault or self.safety.latched or alarm else ("warn" if warn else "ok")
+        message = status.message or alarm or ("estop latched" if self.safety.latched else
+                                               "solver process died" if solver_failed else self.loop.path)
         self.pub_diag.publish(encode_diagnostics(time.time_ns(), NODE_NAME, level, message, values))
 
     def run(self, executor: Executor) -> None:

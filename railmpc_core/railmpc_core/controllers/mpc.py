@@ -50,6 +50,7 @@ class MpcController:
         self.gain_age = self.gain_age_max = 0  # the gain is always solved for the current state
         self.prediction_horizon = 0  # for x[k] itself
         self.solver_priority = 0  # no solver process: the LMI is solved inline
+        self.solver_failed = False
         self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)  # the newest SDP solve times
         self.last_result: LmiResult | None = None  # the LMI result of the last step
         self.path_counts: Counter[GainPath] = Counter()

@@ -115,6 +115,11 @@ class RealtimeMpcController:
         # the loop's own solver only checks the certificate and holds the rest gain: no tracker to build
         self.solver = LmiMpcSolver(model, replace(cfg, use_tracking=False), w_variance=w_variance, source=source)
         self.oracle = np.asarray(self.solver.oracle.F, dtype=float)
+        # the prediction while u_max does not clip: x[k+h] = Acl^h x, with the forces F Acl^j x (j < h) to check
+        acl = self._a + self._b2 @ self.oracle
+        self._acl_h = np.linalg.matrix_power(acl, prediction_horizon)
+        self._forces_ahead = np.vstack([self.oracle @ np.linalg.matrix_power(acl, j) for j in range(prediction_horizon)]
+                                       or [np.zeros((0, acl.shape[0]))])
         self.max_gain_age = int(max_gain_age)
         self.fallback = GainPath(fallback)
         self.u_max = cfg.u_max
@@ -168,11 +173,13 @@ class RealtimeMpcController:
     def predicted(self, x: Vector) -> Vector:
         """x^[k+h] (SI): h steps of x <- A x + B2 u from x, u = F_inf x clipped to +-u_max, no track input (x
         itself for h = 0)."""
+        if self.prediction_horizon == 0:
+            return x
+        if self.u_max is None or float(np.abs(self._forces_ahead @ x).max()) <= self.u_max:
+            out: Vector = self._acl_h @ x  # no force clipped on the way: the closed loop's h-th power
+            return out
         for _ in range(self.prediction_horizon):
-            u = self.oracle @ x
-            if self.u_max is not None:
-                u = np.clip(u, -self.u_max, self.u_max)
-            x = self._a @ x + self._b2 @ u
+            x = self._a @ x + self._b2 @ np.clip(self.oracle @ x, -self.u_max, self.u_max)
         return x
 
     def step(self, m: Vector) -> Vector:
@@ -188,6 +195,12 @@ class RealtimeMpcController:
         self.gain_age_max = max(self.gain_age_max, age)
         self.path_counts[path] += 1
         return u
+
+    @property
+    def solver_failed(self) -> bool:
+        """Whether the solver process died (or its pipe broke): the loop goes on with the certificate, the gains
+        already in the bank, the in-loop iterations and the fallback."""
+        return bool(getattr(self.background, "failed", False))
 
     def solver_normal_scheduling(self) -> None:
         """The solver process back on normal scheduling (the loop's own SCHED_FIFO was refused: a FIFO child would

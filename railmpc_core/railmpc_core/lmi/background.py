@@ -12,7 +12,9 @@ in a thread of the loop's process holds the GIL in chunks of milliseconds (docs/
   OfferSolver; once an answer is sent, it prepares the next offer's first iteration: InLoopSolver.prepare),
   and certifies each result ((18) checked, the cap of (19)-(20) computed: the x-independent
   part of the check stays out of the loop); results come back through a pipe and are picked up without
-  blocking.
+  blocking. After the start-up handshake both directions carry raw float64 records, not pickles (`_state_record`,
+  `_gain_record`): an offer is [k, x], an answer [k, solve ms, 1 or 0 (a gain or none), cap, F, P], and an
+  empty message stops the child.
 
 Which gain to apply is the real-time controller's choice (railmpc_core.controllers.mpc_realtime).
 `close()` (or the context manager) stops the child.
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import select
 import time
 from collections import deque
 from dataclasses import replace
@@ -100,16 +103,41 @@ def _fifo(priority: int) -> int:
     return priority
 
 
+def _gain_record(k: int, gain: CertifiedGain | None, ms: float) -> bytes:
+    """An answer as raw float64: [k, ms, 1, cap, F (row-major), P (row-major)], or [k, ms, 0] without a gain."""
+    if gain is None:
+        return np.array([k, ms, 0.0]).tobytes()
+    return np.concatenate([[k, ms, 1.0, gain.cap], np.ravel(gain.F), np.ravel(gain.P)]).tobytes()
+
+
+def _read_gain(record: bytes, nu: int, n: int) -> tuple[int, CertifiedGain | None, float]:
+    """(k, the gain or None, ms) of an answer record (_gain_record) for gains F (nu x n), P (n x n)."""
+    a = np.frombuffer(record, dtype=np.float64)
+    k, ms = int(a[0]), float(a[1])
+    if a[2] == 0.0:
+        return k, None, ms
+    f = a[4:4 + nu * n].reshape(nu, n).copy()
+    p = a[4 + nu * n:4 + nu * n + n * n].reshape(n, n).copy()
+    return k, CertifiedGain(f, p, float(a[3]), k), ms
+
+
+def _state_record(k: int, x: Vector) -> bytes:
+    """An offer as raw float64: [k, x]."""
+    return np.concatenate([[float(k)], np.asarray(x, dtype=np.float64)]).tobytes()
+
+
 def _worker(conn: Connection, model: DiscreteModel, config: LmiConfig, w_variance: float, budget: int,
             priority: int) -> None:
     solver = OfferSolver(model, config, w_variance, budget)
     conn.send(("ready", _fifo(priority)))
     while True:
-        msg = conn.recv()
-        if msg is None:
+        record = conn.recv_bytes()
+        if not record:
             break
-        k, x = msg
-        conn.send(("result", (k, *solver.solve(int(k), np.asarray(x)))))
+        a = np.frombuffer(record, dtype=np.float64)
+        k = int(a[0])
+        gain, _status, ms = solver.solve(k, a[1:].copy())
+        conn.send_bytes(_gain_record(k, gain, ms))
         solver.prepare()
 
 
@@ -145,19 +173,31 @@ class BackgroundLmiSolver:
             self.close()
             raise RuntimeError("LMI background solver did not start")
         self.priority_granted = int(self._conn.recv()[1])
+        self._nu, self._n = model.B2.shape[1], model.A.shape[0]
+        # Connection.poll builds a selector per call (~20-30 us); one poll object on the pipe's fd is ~1 us
+        self._poller = select.poll()
+        self._poller.register(self._conn.fileno(), select.POLLIN)
         self._in_flight: int | None = None
+        self.failed = False  # the child died or its pipe broke: no more offers or answers (the loop goes on)
         self._received: list[CertifiedGain] = []
         self.solve_ms: deque[float] = deque(maxlen=SOLVE_TIMES_KEPT)
 
     def _drain(self) -> None:
-        while self._conn.poll():
-            kind, payload = self._conn.recv()
-            if kind == "result":
-                _k, gain, _status, ms = payload
+        if self.failed:
+            return
+        try:
+            while self._poller.poll(0):  # (a dead child's pipe polls as hung up and reads as EOF)
+                _k, gain, ms = _read_gain(self._conn.recv_bytes(), self._nu, self._n)
                 self._in_flight = None
-                self.solve_ms.append(float(ms))
-                if isinstance(gain, CertifiedGain):
+                self.solve_ms.append(ms)
+                if gain is not None:
                     self._received.append(gain)
+        except (EOFError, OSError):
+            self._fail()
+
+    def _fail(self) -> None:
+        self.failed, self._in_flight = True, None
+        self._poller = select.poll()  # (nothing registered: the dead pipe is not polled again)
 
     def normal_scheduling(self) -> None:
         """Put the child back on normal scheduling (when the loop it serves did not get SCHED_FIFO itself)."""
@@ -166,15 +206,20 @@ class BackgroundLmiSolver:
             self.priority_granted = 0
 
     def busy(self, k: int) -> bool:
-        """Whether an offer for sample k would be dropped now: a state is still in flight (never waits)."""
+        """Whether an offer for sample k would be dropped now: a state is still in flight, or the child has
+        failed (never waits)."""
         self._drain()
-        return self._in_flight is not None
+        return self.failed or self._in_flight is not None
 
     def offer(self, k: int, x: Vector) -> None:
         """Hand the state x (10,) of sample k to the child if it is idle (never waits)."""
         self._drain()
-        if self._in_flight is None:
-            self._conn.send((k, np.asarray(x, dtype=float)))
+        if self._in_flight is None and not self.failed:
+            try:
+                self._conn.send_bytes(_state_record(k, x))
+            except (OSError, ValueError):
+                self._fail()
+                return
             self._in_flight = k
 
     def received(self) -> list[CertifiedGain]:
@@ -193,7 +238,7 @@ class BackgroundLmiSolver:
 
     def close(self) -> None:
         try:
-            self._conn.send(None)
+            self._conn.send_bytes(b"")
         except (OSError, ValueError):
             pass
         self._proc.join(timeout=5.0)

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from railmpc_core.arrays import Matrix, Vector
 from railmpc_core.errors import ConfigError
@@ -147,38 +148,49 @@ def certified_gain(F: Matrix, q_unit: Matrix, cap: float, k: int = -1) -> Certif
 class GainBank:
     """At most `size` certified gains (the oldest dropped first); `best(x)` picks among them.
 
-    The P of all gains are stacked, so the choice at x costs one batched quadratic form (microseconds)."""
+    Their P and caps live in fixed arrays, one slot per gain (an empty slot has cap -inf, so it is certified
+    nowhere): adding or dropping a gain writes one slot, and the choice at x is one batched quadratic form over
+    the slots (microseconds)."""
 
     def __init__(self, g2w2: float, size: int) -> None:
         self.g2w2, self.size = g2w2, max(1, int(size))
-        self.gains: list[CertifiedGain] = []
-        self._p = np.empty((0, 0, 0))
-        self._cap = np.empty(0)
+        self._slots: list[CertifiedGain | None] = [None] * self.size
+        self._next = 0  # the slot the next gain goes to: the oldest one (or an empty one)
+        self._p: NDArray[np.float64] | None = None  # (size, n, n), allocated at the first gain
+        self._cap = np.full(self.size, -np.inf)
+        self._k = np.full(self.size, -1, dtype=np.int64)  # the sample of each slot's gain (-1: none, or empty)
+
+    @property
+    def gains(self) -> list[CertifiedGain]:
+        """The gains held, oldest first."""
+        ring = (self._slots[(self._next + i) % self.size] for i in range(self.size))
+        return [g for g in ring if g is not None]
 
     def add(self, gain: CertifiedGain) -> None:
-        self.gains = [*self.gains, gain][-self.size:]
-        self._p = np.stack([g.P for g in self.gains])
-        self._cap = np.array([g.cap for g in self.gains])
+        if self._p is None:
+            n = gain.P.shape[0]
+            self._p = np.zeros((self.size, n, n))
+        i = self._next
+        self._slots[i] = gain
+        self._p[i], self._cap[i], self._k[i] = gain.P, gain.cap, gain.k
+        self._next = (i + 1) % self.size
 
     def drop_older_than(self, k: int) -> None:
         """Forget the gains solved for samples before k (those not tied to a sample stay)."""
-        keep = [g for g in self.gains if g.k < 0 or g.k >= k]
-        if len(keep) != len(self.gains):
-            self.gains = []
-            for g in keep:
-                self.add(g)
-            if not keep:
-                self._p, self._cap = np.empty((0, 0, 0)), np.empty(0)
+        for i in np.flatnonzero((self._k >= 0) & (self._k < k)):
+            self._slots[i] = None
+            self._cap[i], self._k[i] = -np.inf, -1
 
     def best(self, x: Vector) -> tuple[CertifiedGain, float] | None:
         """The gain certified at x with the smallest alpha^2(x) = x'Px + gamma^2 wbar^2, and that alpha^2;
         None when no gain is certified at x."""
-        if not self.gains:
+        if self._p is None:
             return None
         a2 = (self._p @ x) @ x + self.g2w2
         a2 = np.where(a2 <= self._cap, a2, np.inf)
         i = int(np.argmin(a2))
-        return None if not math.isfinite(float(a2[i])) else (self.gains[i], float(a2[i]))
+        gain = self._slots[i]
+        return None if gain is None or not math.isfinite(float(a2[i])) else (gain, float(a2[i]))
 
     def __len__(self) -> int:
-        return len(self.gains)
+        return sum(g is not None for g in self._slots)

@@ -46,6 +46,7 @@ class ReportsGainPath(Protocol):
     gain_age_max: int
     prediction_horizon: int  # samples: gains solved for the state predicted this far ahead (gain_age counts from it)
     solver_priority: int  # the solver process's SCHED_FIFO priority (0: normal scheduling, -1: refused by the OS)
+    solver_failed: bool  # the solver process died: the loop goes on without its gains
     path_counts: Counter[GainPath]
 
     def solve_times_ms(self) -> list[float]: ...
@@ -134,6 +135,7 @@ class ControlLoop:
             "gain_age_max": 0 if self.reporter is None else self.reporter.gain_age_max,
             "prediction_horizon": 0 if self.reporter is None else self.reporter.prediction_horizon,
             "solver_priority": 0 if self.reporter is None else self.reporter.solver_priority,
+            "solver_failed": False if self.reporter is None else self.reporter.solver_failed,
             **self._solve_percentiles(),
             **{f"path_{p}": n for p, n in sorted(counts.items())},
             "deadline_misses": self.deadline_misses,

@@ -158,16 +158,20 @@ def test_solving_for_the_predicted_state_gives_gains_certified_where_they_arrive
     assert ahead.gain_age_max <= 1 and now.gain_age_max <= 1
 
 
-def test_the_prediction_is_the_model_under_clipped_f_inf_without_track_input(params):
+@pytest.mark.parametrize("scale", [1.0, 300.0])  # 300: the force is clipped on the way (asserted)
+def test_the_prediction_is_the_model_under_clipped_f_inf_without_track_input(params, scale):
     """Reference: the plant model stepped with u = F_inf x clipped to u_max and w = 0 (railmpc_core.plant)."""
     ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), latency=1, prediction_horizon=3)
     ctrl.close()
-    x = binding_state(params)[:10]
+    x = scale * binding_state(params)[:10]
     plant = Plant(discrete_model(params), x0=x)
+    clipped = False
     for _ in range(3):
         state = plant.measure()[:10]
+        clipped |= bool(np.abs(ctrl.oracle @ state).max() > 60e3)
         plant.advance(np.clip(ctrl.oracle @ state, -60e3, 60e3), np.zeros(2))
-    np.testing.assert_allclose(ctrl.predicted(x), plant.measure()[:10], rtol=1e-12, atol=1e-15)
+    assert clipped == (scale > 1.0)
+    np.testing.assert_allclose(ctrl.predicted(x), plant.measure()[:10], rtol=1e-10, atol=1e-15)
 
 
 @pytest.mark.parametrize("horizon", [-1, 51, 2.5])
@@ -248,5 +252,25 @@ def test_without_a_solver_process_or_in_loop_iterations_binding_samples_take_the
         u = ctrl.step(m)
         assert ctrl.background is None and ctrl.last_path in (GainPath.HINF, GainPath.CERTIFIED), ctrl.last_path
         assert np.all(np.abs(u) <= 60e3)
+    finally:
+        ctrl.close()
+
+
+def test_the_controller_goes_on_when_its_solver_process_dies(params):
+    """SIGKILL of the solver process: the step at a binding state still returns a bounded force (certified or
+    F_inf clipped) and solver_failed says why no new gains come."""
+    import os
+    import signal
+
+    ctrl = RealtimeMpcController(params, MpcConfig(u_max=60e3), solver_budget=1)
+    m = binding_state(params)
+    try:
+        assert not ctrl.solver_failed
+        os.kill(ctrl.background._proc.pid, signal.SIGKILL)
+        ctrl.background._proc.join(10.0)
+        for _ in range(3):
+            u = ctrl.step(m)
+            assert np.all(np.abs(u) <= 60e3) and ctrl.last_path in (GainPath.CERTIFIED, GainPath.HINF)
+        assert ctrl.solver_failed
     finally:
         ctrl.close()

@@ -68,3 +68,37 @@ def test_a_negative_solver_budget_is_refused_in_one_line(model, w_variance):
 def test_a_solver_budget_without_the_ipm_backend_is_refused(model, w_variance):
     with pytest.raises(ConfigError, match=r"solver budget = 1: IPM iterations need the ipm backend, not 'cvxpy'"):
         OfferSolver(model, LmiConfig(u_max=60e3, defl_max=0.06, backend="cvxpy"), w_variance, budget=1)
+
+
+def test_an_answer_crosses_the_pipe_as_raw_floats_and_comes_back_the_same_gain() -> None:
+    """The child's answer record (_gain_record) read back (_read_gain): F, P, cap and k bit for bit; an
+    answer without a gain stays without one."""
+    from railmpc_core.lmi.background import _gain_record, _read_gain, _state_record
+    from railmpc_core.lmi.certified import CertifiedGain
+
+    rng = np.random.default_rng(0)
+    gain = CertifiedGain(rng.standard_normal((2, 10)), rng.standard_normal((10, 10)), 123.5, 42)
+    k, back, ms = _read_gain(_gain_record(42, gain, 0.75), 2, 10)
+    assert (k, ms) == (42, 0.75) and back is not None and (back.k, back.cap) == (42, 123.5)
+    np.testing.assert_array_equal(back.F, gain.F)
+    np.testing.assert_array_equal(back.P, gain.P)
+    assert _read_gain(_gain_record(7, None, 1.5), 2, 10) == (7, None, 1.5)
+    x = rng.standard_normal(10)
+    assert np.array_equal(np.frombuffer(_state_record(9, x)), np.concatenate([[9.0], x]))
+
+
+def test_a_dead_child_leaves_the_loop_running_without_its_gains(model, w_variance, state_cov) -> None:
+    """SIGKILL of the child: the next calls neither raise nor wait; `failed` says so, offers are dropped (busy)
+    and nothing more is received."""
+    import os
+    import signal
+
+    x = draw_states(state_cov, 1, seed=5, scale=2.0)[0]
+    with BackgroundLmiSolver(model, LmiConfig(u_max=60e3, defl_max=0.06), w_variance, budget=1) as bg:
+        assert not bg.failed
+        os.kill(bg._proc.pid, signal.SIGKILL)
+        bg._proc.join(10.0)
+        for k in range(3):
+            bg.offer(k, x)
+            assert bg.received() == [] and bg.busy(k + 1)
+        assert bg.failed
