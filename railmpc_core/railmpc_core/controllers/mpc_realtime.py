@@ -88,8 +88,8 @@ class RealtimeMpcController:
     granted: -1 refused), 0 normal scheduling. inloop_phase: when the `inloop_budget` iterations run (module
     docstring): "before" the command (their gain applied at x[k]) or "after" it (applied from the next sample).
     solver_process: False starts no solver process (no `latency` stand-in either): the bank then holds the rest
-    gain and what the in-loop iterations put there ("after"); the process's full solves take a core of their
-    own, which the real-time nodes need on a two-core machine (docs/lmi.md, "Real-time use")."""
+    gain and what the in-loop iterations put there ("after"); with max_gain_age 1 the process's full solves
+    (~9 ms) never qualify and only take CPU (docs/lmi.md, "Real-time use")."""
 
     name = "mpc"
 
