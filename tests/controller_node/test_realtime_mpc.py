@@ -13,10 +13,16 @@ pytestmark = pytest.mark.realtime  # judges wall-clock behaviour: run alone (tes
 
 
 def run_constrained(tmp_path: Path, *params: str) -> tuple[dict[str, Any], dict[str, Any], dict[str, int]]:
-    """A 4 s real-time run with both constraints on: (summary, controller diagnostics, counts per path)."""
+    """A 4 s real-time run with both constraints on: (summary, controller diagnostics, counts per path).
+
+    These runs check the paths and gain ages the controller reports, not the graph's timing (bench/ and
+    tests/sim_node measure that). With the solver process busy beside the SCHED_FIFO nodes the track node has
+    been held off for more than the sim's default 100 samples (1 run in ~6 of the realtime pass, "no track sample
+    for step 357"), so the sim holds the last track sample for up to 1 s here."""
     out = railmpc_up(
         "--controller", "mpc", "--mode", "realtime", "--duration", "4", "--realtime-priority", "20",
-        "--param", "controller:mpc_u_max=60000.0", "--param", "controller:mpc_defl_max=0.06", *params,
+        "--param", "controller:mpc_u_max=60000.0", "--param", "controller:mpc_defl_max=0.06",
+        "--param", "sim:track_hold=1000", *params,
         domain=next_domain(), run_dir=tmp_path, timeout=180.0,
     )  # fmt: skip
     assert out["steps"] == 4000
@@ -40,11 +46,8 @@ def test_realtime_mpc_with_binding_constraints(tmp_path: Path) -> None:
 
 def test_realtime_mpc_solves_at_the_state_inside_the_cycle_when_asked(tmp_path: Path) -> None:
     """mpc_inloop_budget = 1: one IPM iteration at x[k] in the loop, applied where it is certified at x[k]
-    ("tracked"); every other step takes the same certified paths as without it. One iteration takes about as
-    long as the cycle here, so the controller's FIFO thread can hold off the track node: the sim holds the last
-    track sample for up to 1 s instead of the default 100 samples (this test checks the path, not the timing)."""
-    _, _, paths = run_constrained(tmp_path, "--param", "controller:mpc_inloop_budget=1", "--param",
-                                  "sim:track_hold=1000")
+    ("tracked"); every other step takes the same certified paths as without it."""
+    _, _, paths = run_constrained(tmp_path, "--param", "controller:mpc_inloop_budget=1")
     assert paths.get("tracked", 0) > 0, paths
 
 
