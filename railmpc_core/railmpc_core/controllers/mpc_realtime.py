@@ -69,6 +69,7 @@ class GainSource(Protocol):
     """Where SDP gains come from: BackgroundLmiSolver (a process) or DelayedLmiSolver (inline, delayed)."""
 
     solve_ms: deque[float]
+    failed: bool  # no more answers will come (the process died)
 
     def busy(self, k: int) -> bool: ...
     def offer(self, k: int, x: Vector) -> None: ...
@@ -118,8 +119,8 @@ class RealtimeMpcController:
         # the prediction while u_max does not clip: x[k+h] = Acl^h x, with the forces F Acl^j x (j < h) to check
         acl = self._a + self._b2 @ self.oracle
         self._acl_h = np.linalg.matrix_power(acl, prediction_horizon)
-        self._forces_ahead = np.vstack([self.oracle @ np.linalg.matrix_power(acl, j) for j in range(prediction_horizon)]
-                                       or [np.zeros((0, acl.shape[0]))])
+        self._forces_ahead = np.vstack([self.oracle @ np.linalg.matrix_power(acl, j)
+                                        for j in range(max(prediction_horizon, 1))])  # (h = 0: not used)
         self.max_gain_age = int(max_gain_age)
         self.fallback = GainPath(fallback)
         self.u_max = cfg.u_max
@@ -200,7 +201,7 @@ class RealtimeMpcController:
     def solver_failed(self) -> bool:
         """Whether the solver process died (or its pipe broke): the loop goes on with the certificate, the gains
         already in the bank, the in-loop iterations and the fallback."""
-        return bool(getattr(self.background, "failed", False))
+        return self.background is not None and self.background.failed
 
     def solver_normal_scheduling(self) -> None:
         """The solver process back on normal scheduling (the loop's own SCHED_FIFO was refused: a FIFO child would

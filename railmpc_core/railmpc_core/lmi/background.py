@@ -261,6 +261,7 @@ class DelayedLmiSolver:
     def __init__(self, model: DiscreteModel, config: LmiConfig, w_variance: float, latency: int,
                  budget: int = 0) -> None:
         self.offers = OfferSolver(model, config, w_variance, budget)
+        self.failed = False  # inline: nothing to die
         self.latency = max(1, int(latency))
         self._pending: tuple[int, CertifiedGain | None] | None = None  # (sample it arrives at, gain)
         self._received: list[CertifiedGain] = []

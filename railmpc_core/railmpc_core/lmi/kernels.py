@@ -6,8 +6,8 @@
 - `_tridiagonal`, `_smallest_eig_below`: the smallest eigenvalue of a symmetric block by Householder
   tridiagonalisation and Sturm bisection (only the smallest is needed: a quarter of LAPACK's eigvalsh here),
   or just the verdict that none is below a bound (one Sturm count);
-- `csr_matvec`: y = A x for a CSR matrix; `sym_adjoint`, `sym_operator`: <F_i, G> and sum v_i F_i from F stored
-  once per symmetric pair of entries;
+- `sym_adjoint`, `sym_operator`: <F_i, G> and sum v_i F_i from F stored once per symmetric pair of entries
+  (CSR);
 - `physical_gain`: (Q, F) in SI of a scaled iterate, for the in-loop gain;
 - `scaled_certificate`: the check of railmpc_core.lmi.certified.certify_iterate (and of every in-loop
   iterate, railmpc_core.lmi.ipm_step.track).
@@ -157,17 +157,6 @@ def _smallest_eig_below(diag: Vector, off: Vector, below: float, rtol: float) ->
         else:
             lo = mid
     return hi
-
-
-@_jit
-def csr_matvec(data: Vector, indices: np.ndarray, indptr: np.ndarray, x: Vector,
-               out: Vector) -> None:  # pragma: no cover - compiled
-    """out = A x for A in CSR form (data, indices, indptr)."""
-    for i in range(out.shape[0]):
-        s = 0.0
-        for j in range(indptr[i], indptr[i + 1]):
-            s += data[j] * x[indices[j]]
-        out[i] = s
 
 
 # F restricted to the lower triangles of the blocks (a symmetric operator stored once per pair of entries): CSR

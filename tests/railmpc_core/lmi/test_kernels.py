@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.sparse
 from railmpc_core.lmi import kernels
 
 
@@ -35,15 +34,6 @@ def test_the_tridiagonal_form_has_the_eigenvalues_of_the_lower_triangle(n: int) 
         kernels._tridiagonal(noisy, diag, off)
         got = np.linalg.eigvalsh(_tridiagonal_matrix(diag, off))
         np.testing.assert_allclose(got, np.linalg.eigvalsh(sym), rtol=1e-12, atol=1e-12 * n)
-
-
-def test_csr_matvec_equals_scipy() -> None:
-    rng = np.random.default_rng(2)
-    dense = rng.standard_normal((30, 50)) * (rng.random((30, 50)) < 0.1)
-    m = scipy.sparse.csr_matrix(dense)
-    x, out = rng.standard_normal(50), np.empty(30)
-    kernels.csr_matvec(m.data, m.indices.astype(np.intp), m.indptr.astype(np.intp), x, out)
-    np.testing.assert_allclose(out, dense @ x, rtol=1e-12, atol=1e-12)
 
 
 def test_the_symmetric_operator_and_adjoint_equal_the_dense_ones() -> None:
